@@ -1,0 +1,327 @@
+"""Case files (TOML) -> validated config -> (Scene, Particles, Params).
+
+Every key is a dotted path (`dp`, `t_end`, `tank.length`, `blocks.0.height`, ...). The whole
+file, and every `--set key=value`, is validated before any JAX work; a bad value raises
+`CaseError` with one line naming the key, the value and what is allowed.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import integrate
+from .physics import eos
+from .scene import Particles, Scene
+from .state import Params, Phase
+
+
+class CaseError(ValueError):
+    """A case file or override is invalid: the message is one line for the user."""
+
+
+POS, NONNEG, ANY = "a positive number", "a number >= 0", "a number"
+# key -> (kind, default, allowed). kind: float | int | bool | str; allowed: a rule or choices.
+SCHEMA = {
+    "name": ("str", "case", None),
+    "description": ("str", "", None),
+    "dp": ("float", None, POS),
+    "h_over_dp": ("float", 1.3, (1.0, 3.0)),
+    "t_end": ("float", None, POS),
+    "output_interval": ("float", 0.02, POS),
+    "c0": ("float", None, POS),
+    "alpha": ("float", 0.02, NONNEG),
+    "beta": ("float", 0.0, NONNEG),
+    "eps_xsph": ("float", 0.5, (0.0, 1.0)),
+    "gravity": ("float", 9.81, NONNEG),
+    "cfl": ("float", 0.25, POS),
+    "precision": ("str", "float32", ("float32", "float64")),
+    "tank.length": ("float", None, POS),
+    "tank.height": ("float", None, POS),
+    "water.rho0": ("float", 1000.0, POS),
+    "water.mu": ("float", 1.0e-3, NONNEG),
+    "physics.continuity": ("str", "eq12", ("eq12", "eq13")),
+    "physics.pressure": ("str", "eq6", ("eq6", "eq7")),
+    "physics.artificial_viscosity": ("bool", True, None),
+    "physics.laminar_viscosity": ("bool", True, None),
+    "physics.xsph": ("bool", True, None),
+    "wall.A": ("float", 0.0, NONNEG),  # 0: Monaghan & Kos scaling 0.01 c0^2 / h
+    "neighbors.skin_over_dp": ("float", 0.3, NONNEG),
+    "neighbors.capacity_multiplier": ("float", 1.25, (1.0, 4.0)),
+    "plot.times": ("list", [], NONNEG),
+    "plot.martin_moyce": ("bool", False, None),
+}
+BLOCK_SCHEMA = {
+    "phase": ("str", "water", ("water",)),
+    "x": ("float", 0.0, NONNEG),
+    "y": ("float", 0.0, NONNEG),
+    "width": ("float", None, POS),
+    "height": ("float", None, POS),
+}
+
+
+def _flatten(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _check(key, value, kind, allowed):
+    """Type- and range-check one value; returns it normalised (int -> float)."""
+    shown = repr(value)
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise CaseError(f"{key} = {shown}: expected {allowed or ANY}")
+        value = float(value)
+        if allowed == POS and value <= 0 or allowed == NONNEG and value < 0:
+            raise CaseError(f"{key} = {shown}: expected {allowed}")
+        if isinstance(allowed, tuple) and not allowed[0] <= value <= allowed[1]:
+            raise CaseError(f"{key} = {shown}: expected a number in [{allowed[0]}, {allowed[1]}]")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise CaseError(f"{key} = {shown}: expected true or false")
+    elif kind == "str":
+        if not isinstance(value, str):
+            raise CaseError(f"{key} = {shown}: expected a string")
+        if allowed and value not in allowed:
+            raise CaseError(f"{key} = {shown}: expected one of {', '.join(map(repr, allowed))}")
+    elif kind == "list":
+        if not isinstance(value, list):
+            raise CaseError(f"{key} = {shown}: expected a list of numbers")
+        value = [_check(key, v, "float", allowed) for v in value]
+    return value
+
+
+def _suggest(key, known):
+    import difflib
+
+    close = difflib.get_close_matches(key, known, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def validate(raw: dict) -> dict:
+    """Check a parsed case (nested dict) against SCHEMA; return a flat config with defaults."""
+    raw = copy.deepcopy(raw)
+    blocks = raw.pop("blocks", None)
+    cfg = {}
+    flat = _flatten(raw)
+    for key, value in flat.items():
+        if key not in SCHEMA:
+            raise CaseError(f"{key} = {value!r}: unknown key{_suggest(key, SCHEMA)}; "
+                            f"allowed keys: {', '.join(SCHEMA)}, blocks")
+        kind, _, allowed = SCHEMA[key]
+        cfg[key] = _check(key, value, kind, allowed)
+    for key, (kind, default, _) in SCHEMA.items():
+        if key not in cfg:
+            if default is None:
+                raise CaseError(f"{key}: missing; it is required ({SCHEMA[key][2]})")
+            cfg[key] = copy.deepcopy(default)
+    if not isinstance(blocks, list) or not blocks:
+        raise CaseError(f"blocks = {blocks!r}: expected at least one [[blocks]] table")
+    cfg["blocks"] = [_validate_block(i, b) for i, b in enumerate(blocks)]
+    _check_geometry(cfg)
+    return cfg
+
+
+def _validate_block(i, b):
+    if not isinstance(b, dict):
+        raise CaseError(f"blocks.{i} = {b!r}: expected a table")
+    out = {}
+    for key, value in b.items():
+        if key not in BLOCK_SCHEMA:
+            raise CaseError(f"blocks.{i}.{key} = {value!r}: unknown key"
+                            f"{_suggest(key, BLOCK_SCHEMA)}; allowed: {', '.join(BLOCK_SCHEMA)}")
+        kind, _, allowed = BLOCK_SCHEMA[key]
+        out[key] = _check(f"blocks.{i}.{key}", value, kind, allowed)
+    for key, (_, default, allowed) in BLOCK_SCHEMA.items():
+        if key not in out:
+            if default is None:
+                raise CaseError(f"blocks.{i}.{key}: missing; it is required ({allowed})")
+            out[key] = default
+    return out
+
+
+def _check_geometry(cfg):
+    L, H, dp = cfg["tank.length"], cfg["tank.height"], cfg["dp"]
+    for i, b in enumerate(cfg["blocks"]):
+        if b["x"] + b["width"] > L + 1e-9 or b["y"] + b["height"] > H + 1e-9:
+            raise CaseError(f"blocks.{i} = x {b['x']}..{b['x'] + b['width']} m, y {b['y']}.."
+                            f"{b['y'] + b['height']} m: outside the tank (0..{L} m, 0..{H} m)")
+        for side in ("width", "height"):
+            if round(b[side] / dp) < 2:
+                raise CaseError(f"dp = {dp}: too coarse, blocks.{i}.{side} = {b[side]} m holds "
+                                f"{round(b[side] / dp)} particle(s) across; need dp <= {b[side] / 2}")
+    if cfg["output_interval"] > cfg["t_end"]:
+        raise CaseError(f"output_interval = {cfg['output_interval']}: must not exceed "
+                        f"t_end = {cfg['t_end']}")
+
+
+def c0_warning(cfg) -> str | None:
+    """WCSPH needs c0 >= 10 max|v| ~ 10 sqrt(2 g H) to keep density errors near 1 %. A lower c0
+    is allowed (fast rough runs) but warned about: the error it causes is not a crash."""
+    top = max(b["y"] + b["height"] for b in cfg["blocks"])
+    need = 10.0 * math.sqrt(2.0 * cfg["gravity"] * top)
+    if cfg["c0"] < need:
+        return (f"warning: c0 = {cfg['c0']} m/s is below 10 sqrt(2 g H) = {need:.3g} m/s "
+                f"(H = {top} m): density errors above ~1 % expected; set c0 >= {need:.3g}")
+    return None
+
+
+def parse_value(text: str):
+    """A --set value: TOML syntax (1e-3, true, "eq13", [0.1, 0.2]); bare words are strings."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(raw: dict, overrides: list[str]) -> dict:
+    raw = copy.deepcopy(raw)
+    for item in overrides:
+        if "=" not in item:
+            raise CaseError(f"--set {item!r}: expected key=value, e.g. --set dp=0.02")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        parts = key.split(".")
+        node = raw
+        for part in parts[:-1]:
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise CaseError(f"--set {key}: no {part!r} in a list of {len(node)} blocks")
+                node = node[int(part)]
+            else:
+                node = node.setdefault(part, {})
+                if not isinstance(node, (dict, list)):
+                    raise CaseError(f"--set {key}: {part!r} is not a table")
+        if isinstance(node, list):
+            raise CaseError(f"--set {key}: give a field of a block, e.g. blocks.0.width")
+        node[parts[-1]] = parse_value(text.strip())
+    return raw
+
+
+def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
+    """Read, override and validate a case file. path None: the packaged default case."""
+    if path is None:
+        text = resources.files("sphjax").joinpath("cases", DEFAULT_CASE).read_text()
+        source = DEFAULT_CASE
+    else:
+        p = Path(path)
+        if not p.is_file():
+            raise CaseError(f"case file {str(path)!r} not found")
+        text, source = p.read_text(), str(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise CaseError(f"{source}: not valid TOML ({e})") from None
+    cfg = validate(apply_overrides(raw, list(overrides)))
+    cfg["_text"] = text
+    cfg["_overrides"] = list(overrides)
+    return cfg
+
+
+DEFAULT_CASE = "dam_break.toml"
+
+
+# --------------------------------------------------------------------------- build
+
+def h_of(cfg) -> float:
+    return cfg["h_over_dp"] * cfg["dp"]
+
+
+def params_of(cfg, dtype="float32") -> Params:
+    import jax.numpy as jnp
+
+    h = h_of(cfg)
+    wall_a = cfg["wall.A"] or 0.01 * cfg["c0"] ** 2 / h
+    vals = dict(c0=cfg["c0"], alpha=cfg["alpha"], beta=cfg["beta"], eps_xsph=cfg["eps_xsph"],
+                mu_water=cfg["water.mu"], gravity=cfg["gravity"], wall_A=wall_a)
+    return Params(**{k: jnp.asarray(v, dtype) for k, v in vals.items()})
+
+
+def _walls(cfg):
+    """Floor, left and right walls: one row of boundary particles at spacing dp, corners doubled.
+
+    The rows lie dp/2 outside the tank's faces (x = 0, x = L, y = 0), so the first fluid row
+    (at dp/2 inside) starts one spacing dp from them, where the repulsion R(y) of eq. 18 is zero:
+    a fluid at rest is not kicked off the walls at t = 0, and the fluid's volume fills the tank
+    exactly (a column of width a has its front at x = a)."""
+    L, H, dp = cfg["tank.length"], cfg["tank.height"], cfg["dp"]
+    nx, ny = int(round(L / dp)) + 2, int(round(H / dp)) + 1
+    xs, ys = np.linspace(-0.5 * dp, L + 0.5 * dp, nx), np.linspace(-0.5 * dp, H, ny)
+    floor = np.stack([xs, np.full_like(xs, -0.5 * dp)], 1)
+    left = np.stack([np.full_like(ys, -0.5 * dp), ys], 1)
+    right = np.stack([np.full_like(ys, L + 0.5 * dp), ys], 1)
+    pos = np.concatenate([floor, left, right])
+    normal = np.concatenate([np.tile([0.0, 1.0], (nx, 1)), np.tile([1.0, 0.0], (ny, 1)),
+                             np.tile([-1.0, 0.0], (ny, 1))])
+    return pos, normal
+
+
+def _blocks(cfg):
+    dp = cfg["dp"]
+    pos, rho0 = [], []
+    for b in cfg["blocks"]:
+        nx, ny = int(round(b["width"] / dp)), int(round(b["height"] / dp))
+        gx, gy = np.meshgrid(b["x"] + dp * (np.arange(nx) + 0.5), b["y"] + dp * (np.arange(ny) + 0.5))
+        pos.append(np.stack([gx.ravel(), gy.ravel()], 1))
+        rho0.append(np.full(nx * ny, cfg[f"{b['phase']}.rho0"]))
+    return np.concatenate(pos), np.concatenate(rho0)
+
+
+def _hydrostatic_pressure(cfg, pos):
+    """p(x, y) = g * integral over the blocks above (x, y) of rho0 dy'."""
+    p = np.zeros(len(pos))
+    for b in cfg["blocks"]:
+        inside = (pos[:, 0] >= b["x"]) & (pos[:, 0] <= b["x"] + b["width"])
+        top = b["y"] + b["height"]
+        depth = np.clip(top - np.maximum(pos[:, 1], b["y"]), 0.0, b["height"])
+        p += np.where(inside, cfg["gravity"] * cfg[f"{b['phase']}.rho0"] * depth, 0.0)
+    return p
+
+
+def build(cfg):
+    """(Scene, Particles, Params) of a validated config."""
+    dp, h = cfg["dp"], h_of(cfg)
+    fpos, frho0 = _blocks(cfg)
+    wpos, wnormal = _walls(cfg)
+    nf, nw = len(fpos), len(wpos)
+    rho_f = eos.density(_hydrostatic_pressure(cfg, fpos), frho0, cfg["c0"])
+    rho0 = np.concatenate([frho0, np.full(nw, cfg["water.rho0"])])
+    phase = np.concatenate([np.full(nf, Phase.WATER), np.full(nw, Phase.WALL)]).astype(np.int8)
+    particles = Particles(
+        position=np.concatenate([fpos, wpos]), velocity=np.zeros((nf + nw, 2)),
+        density=np.concatenate([rho_f, rho0[nf:]]), mass=rho0 * dp * dp, rho0=rho0,
+        phase=phase, normal=np.concatenate([np.zeros((nf, 2)), wnormal]))
+
+    mu_max = cfg["water.mu"]
+    dt_max = integrate.step_bound(
+        h, max_accel=cfg["gravity"] or 1.0, max_c=cfg["c0"], max_m=0.0,
+        min_rho_over_mu=(cfg["water.rho0"] / mu_max) if mu_max > 0 else math.inf,
+        alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
+    steps = max(1, math.ceil(cfg["output_interval"] / dt_max - 1e-9))
+    margin = SUPPORT_MARGIN * h
+    L, H = cfg["tank.length"], cfg["tank.height"]
+    scene = Scene(
+        n_fluid=nf, n_total=nf + nw, dp=dp, h=h, dt=cfg["output_interval"] / steps,
+        steps_per_frame=steps, n_frames=math.ceil(cfg["t_end"] / cfg["output_interval"] - 1e-9),
+        continuity=cfg["physics.continuity"], pressure=cfg["physics.pressure"],
+        artificial_viscosity=cfg["physics.artificial_viscosity"],
+        laminar_viscosity=cfg["physics.laminar_viscosity"] and cfg["water.mu"] > 0,
+        xsph=cfg["physics.xsph"] and cfg["eps_xsph"] > 0,
+        skin=cfg["neighbors.skin_over_dp"] * dp,
+        capacity_multiplier=cfg["neighbors.capacity_multiplier"],
+        origin=(-margin, -margin), box=(L + 2 * margin, H + 2 * margin),
+        cfl=cfg["cfl"], precision=cfg["precision"])
+    return scene, particles, params_of(cfg, cfg["precision"])
+
+
+SUPPORT_MARGIN = 2.0  # neighbour-search box = tank + one kernel support (2h) on every side

@@ -1,0 +1,125 @@
+"""Command line: `sphjax run [CASE] [--out DIR] [--set k=v ...]`, `sphjax plot DIR`."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .case import CaseError
+
+
+def _run(args) -> int:
+    from . import case
+
+    cfg = case.load(args.case, args.set)  # validates everything before any JAX work
+    warning = case.c0_warning(cfg)
+    if warning:
+        print(warning, file=sys.stderr)
+    out = Path(args.out or f"runs/{cfg['name']}")
+    out.mkdir(parents=True, exist_ok=True)
+    run_case(cfg, out, progress=not args.quiet)
+    return 0
+
+
+def run_case(cfg, out: Path, *, progress=True) -> dict:
+    """Run a validated config into `out` (run.h5, run.xdmf, summary.json, PNGs)."""
+    import jax
+
+    if cfg["precision"] == "float64":
+        jax.config.update("jax_enable_x64", True)
+    from . import case, io, rollout
+
+    scene, particles, params = case.build(cfg)
+    print(f"{cfg['name']}: {scene.n_fluid} fluid + {scene.n_total - scene.n_fluid} boundary "
+          f"particles, dt = {scene.dt:.3g} s, {scene.n_frames * scene.steps_per_frame} steps, "
+          f"output -> {out}", file=sys.stderr)
+    writer = io.RunWriter(out / "run.h5", scene, particles, cfg, params, __version__)
+    try:
+        summary = rollout.simulate(scene, particles, params,
+                                   on_frame=lambda k, s: writer.write(s), progress=progress)
+    except rollout.Unstable as e:
+        writer.close(status=str(e))
+        n = len(writer.times)
+        print(f"\nerror: {e}. The {n} frame(s) written so far are kept in {out / 'run.h5'}",
+              file=sys.stderr)
+        plot_dir(out, cfg)
+        raise SystemExit(3)
+    writer.close()
+    summary.pop("final_state")
+    summary.update(n_fluid=scene.n_fluid, n_total=scene.n_total, dt=scene.dt)
+    if summary["worst_dt_ratio"] > DT_TOLERANCE:
+        print(f"warning: dt = {scene.dt:.3g} s exceeded the stability bound of eq. 19-21 by "
+              f"{summary['worst_dt_ratio']:.2f}x during the run; lower `cfl` (now {scene.cfl})",
+              file=sys.stderr)
+    summary.update(plot_dir(out, cfg))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"{summary['steps']} steps in {summary['wall_s']:.1f} s "
+          f"({summary['particle_steps_per_s']:.3g} fluid particle-steps/s after the first "
+          f"frame, which includes compilation: {summary['first_chunk_s']:.1f} s)", file=sys.stderr)
+    if "martin_moyce_front_error" in summary:
+        print(f"Martin & Moyce eq. 26 error: front {100 * summary['martin_moyce_front_error']:.2f} %, "
+              f"residual height {100 * summary['martin_moyce_height_error']:.2f} %", file=sys.stderr)
+    return summary
+
+
+DT_TOLERANCE = 1.25  # the bound already carries the safety factor cfl (0.25): warn past 1.25x
+
+
+def plot_dir(out: Path, cfg=None, times=None) -> dict:
+    """Write the default pictures of a run directory; returns the figures measured."""
+    from . import case, io, plot
+
+    run = io.read_run(out / "run.h5")
+    if cfg is None:
+        import tomllib
+
+        raw = tomllib.loads(run["attrs"]["case"])
+        cfg = case.validate(case.apply_overrides(raw, run["attrs"]["overrides"].split()))
+    times = times or cfg["plot.times"] or list(run["time"][:: max(1, len(run["time"]) // 4)])
+    plot.snapshots(run, times, out)
+    plot.energy(run, out)
+    figures = {}
+    if cfg["plot.martin_moyce"] and len(run["time"]) > 1:
+        _, err = plot.martin_moyce(run, out, g=cfg["gravity"])
+        figures = dict(martin_moyce_front_error=err["front"],
+                       martin_moyce_height_error=err["height"])
+    return figures
+
+
+def _plot(args) -> int:
+    out = Path(args.dir)
+    if not (out / "run.h5").is_file():
+        raise CaseError(f"{args.dir}: no run.h5 in this directory")
+    figs = plot_dir(out, times=args.times)
+    for k, v in figs.items():
+        print(f"{k}: {v:.4f}")
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="sphjax", description="Differentiable 2D SPH for dam breaks")
+    p.add_argument("--version", action="version", version=__version__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a case file (default: the packaged default case)")
+    r.add_argument("case", nargs="?", default=None, help="case file (.toml)")
+    r.add_argument("--out", help="output directory (default runs/<name>)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a case key (dotted TOML path), e.g. --set dp=0.04")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.set_defaults(func=_run)
+    q = sub.add_parser("plot", help="write the pictures of a run directory")
+    q.add_argument("dir")
+    q.add_argument("--times", type=float, nargs="*", help="snapshot times, s")
+    q.set_defaults(func=_plot)
+    args = p.parse_args(argv)
+    try:
+        return args.func(args)
+    except CaseError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,48 @@
+"""Loaders for the reference data shipped in sphjax/data (each folder has a PROVENANCE.md).
+
+Martin & Moyce (1952), n^2 = 2, Table 2 (front) and Table 6 (residual height), as transcribed in
+the Ocellaris repository (see data/martin_moyce_1952/PROVENANCE.md).
+"""
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+
+MM = "martin_moyce_1952"
+
+
+def _csv(folder: str, name: str) -> np.ndarray:
+    path = resources.files("sphjax").joinpath("data", folder, name)
+    with path.open() as fh:
+        rows = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+    return np.loadtxt(rows[1:], delimiter=",", ndmin=2)
+
+
+def martin_moyce_front() -> tuple[np.ndarray, np.ndarray]:
+    """Table 2: (T, Z) with T = t sqrt(2 g / a), Z = x_front / a."""
+    d = _csv(MM, "mm1952_n2eq2_a2.25in_front_table2.csv")
+    return d[:, 0], d[:, 1]
+
+
+def martin_moyce_height() -> tuple[np.ndarray, np.ndarray]:
+    """Table 6: (tau, H) with tau = t sqrt(g / a), H = h / (2 a)."""
+    d = _csv(MM, "mm1952_n2eq2_a2.25in_residual_height_table6.csv")
+    return d[:, 0], d[:, 1]
+
+
+def martin_moyce_errors(t, front_x, height, *, a: float, g: float) -> dict:
+    """eq. 26 errors of a simulated front x(t) and column height h(t) against Tables 2 and 6.
+
+    Simulated curves are interpolated linearly to the observed times; observed points after the
+    end of the simulation are left out (and counted in `n_front`, `n_height`)."""
+    T, Z = martin_moyce_front()
+    tau, H = martin_moyce_height()
+    Ts = np.asarray(t) * np.sqrt(2.0 * g / a)
+    taus = np.asarray(t) * np.sqrt(g / a)
+    kf, kh = T <= Ts[-1] + 1e-9, tau <= taus[-1] + 1e-9
+    zf = np.interp(T[kf], Ts, np.asarray(front_x) / a)
+    hh = np.interp(tau[kh], taus, np.asarray(height) / (2.0 * a))
+    rms = lambda e, s: float(np.sqrt(np.mean(((e - s) / e) ** 2)))
+    return dict(front=rms(Z[kf], zf), n_front=int(kf.sum()),
+                height=rms(H[kh], hh), n_height=int(kh.sum()))

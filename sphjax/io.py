@@ -1,0 +1,105 @@
+"""HDF5 output (h5py), written frame by frame, plus an XDMF side file for ParaView.
+
+Layout of `run.h5` (F frames, N particles, fluid rows first):
+  /time      (F,)       s
+  /position  (F, N, 2)  m
+  /velocity  (F, N, 2)  m/s
+  /density   (F, N)     kg/m^3
+  /pressure  (F, N)     Pa (Tait EOS of each particle's phase)
+  /phase     (N,)       int8, sphjax.Phase codes: 0 water, 1 sediment, 2 wall, 3 gate
+  /mass      (N,)       kg per m of depth
+  root attributes: case (the case file text), overrides, dp, h, dt, n_fluid, version, status
+  ("running", "complete" or the instability message).
+Each frame is flushed when written, so a killed run keeps every finished frame.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .physics import eos
+
+FIELDS = {"position": 2, "velocity": 2, "density": 0, "pressure": 0}
+
+
+class RunWriter:
+    def __init__(self, path, scene, particles, cfg, params, version: str):
+        self.path = Path(path)
+        self.f = h5py.File(self.path, "w")
+        self.n = scene.n_total
+        self.rho0 = particles.rho0
+        self.c0 = float(params.c0)
+        self.times = []
+        f = self.f
+        f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
+        for name, dim in FIELDS.items():
+            shape = (0, self.n, dim) if dim else (0, self.n)
+            f.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:], dtype="f4",
+                             chunks=(1,) + shape[1:])
+        f["phase"] = particles.phase.astype(np.int8)
+        f["mass"] = particles.mass
+        f.attrs.update(case=cfg.get("_text", ""), overrides=" ".join(cfg.get("_overrides", [])),
+                       dp=scene.dp, h=scene.h, dt=scene.dt, n_fluid=scene.n_fluid,
+                       version=version, status="running")
+        f.flush()
+
+    def write(self, state):
+        rho = np.asarray(state.density, np.float64)
+        data = dict(position=np.asarray(state.position), velocity=np.asarray(state.velocity),
+                    density=rho, pressure=np.asarray(eos.pressure(rho, self.rho0, self.c0)))
+        k = self.f["time"].shape[0]
+        self.f["time"].resize((k + 1,))
+        self.f["time"][k] = float(state.time)
+        for name, arr in data.items():
+            ds = self.f[name]
+            ds.resize((k + 1,) + ds.shape[1:])
+            ds[k] = arr
+        self.f.flush()
+        self.times.append(float(state.time))
+        write_xdmf(self.path, self.times, self.n)
+
+    def close(self, status="complete"):
+        self.f.attrs["status"] = status
+        self.f.close()
+
+
+def write_xdmf(h5_path, times, n: int):
+    """A temporal collection of polyvertex grids pointing into run.h5 (ParaView: Xdmf3 reader)."""
+    name = Path(h5_path).name
+    n_frames = len(times)
+    grids = []
+    for k in range(n_frames):
+        def item(ds, dim):
+            dims = f"{n} {dim}" if dim else f"{n}"
+            full = f"{n_frames} {n} {dim}" if dim else f"{n_frames} {n}"
+            start = f"{k} 0 0" if dim else f"{k} 0"
+            count = f"1 {n} {dim}" if dim else f"1 {n}"
+            stride = "1 1 1" if dim else "1 1"
+            return (f'<DataItem ItemType="HyperSlab" Dimensions="{dims}">'
+                    f'<DataItem Dimensions="3 {3 if dim else 2}" Format="XML">{start} {stride} {count}</DataItem>'
+                    f'<DataItem Dimensions="{full}" NumberType="Float" Precision="4" Format="HDF">'
+                    f'{name}:/{ds}</DataItem></DataItem>')
+        attrs = "".join(
+            f'<Attribute Name="{ds}" AttributeType="{"Vector" if dim else "Scalar"}" Center="Node">'
+            f'{item(ds, dim)}</Attribute>' for ds, dim in FIELDS.items() if ds != "position")
+        grids.append(
+            f'<Grid Name="frame{k}" GridType="Uniform"><Time Value="{times[k]:.6g}"/>'
+            f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}"/>'
+            f'<Geometry GeometryType="XY">{item("position", 2)}</Geometry>{attrs}'
+            f'<Attribute Name="phase" AttributeType="Scalar" Center="Node">'
+            f'<DataItem Dimensions="{n}" NumberType="Int" Precision="1" Format="HDF">{name}:/phase'
+            f'</DataItem></Attribute></Grid>')
+    text = ('<?xml version="1.0"?>\n<Xdmf Version="3.0"><Domain>'
+            '<Grid Name="run" GridType="Collection" CollectionType="Temporal">'
+            + "\n".join(grids) + "</Grid></Domain></Xdmf>\n")
+    Path(h5_path).with_suffix(".xdmf").write_text(text)
+
+
+def read_run(path) -> dict:
+    """Every dataset of a run file as numpy arrays, plus the root attributes under 'attrs'."""
+    with h5py.File(path, "r") as f:
+        out = {k: f[k][()] for k in f.keys()}
+        out["attrs"] = dict(f.attrs)
+    return out

@@ -1,0 +1,64 @@
+"""Neighbour search: a thin wrapper over jax-md's cell-list / Verlet neighbour list.
+
+The list is jax-md `Dense` format: `idx` (N, K) with the value N in unused slots. It holds every
+pair closer than `2h + skin`; jax-md rebuilds it inside `update` only when some particle has
+moved more than skin/2 since the last build (Verlet skin), so it stays exact for pairs within
+the kernel support 2h. Capacity K is fixed at allocation; an overflow sets a sticky error bit
+that the host loop (rollout.py) checks after every chunk, then reallocates and redoes the chunk.
+
+Positions are shifted by `origin` before they reach jax-md so the cell-list box
+(tank + one support radius of margin on every side) starts at 0.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+from jax_md import partition, space
+
+
+@dataclasses.dataclass(frozen=True)
+class NeighborSearch:
+    """allocate(R, extra) on the host; update(R, nbrs) inside jit."""
+
+    origin: tuple
+    box: tuple
+    cutoff: float
+    skin: float
+    capacity_multiplier: float = 1.25
+
+    def _fn(self):
+        displacement, _ = space.free()
+        return partition.neighbor_list(
+            displacement,
+            jnp.asarray(self.box),
+            self.cutoff,
+            dr_threshold=self.skin,
+            capacity_multiplier=self.capacity_multiplier,
+            format=partition.Dense,
+        )
+
+    def allocate(self, position, extra_capacity: int = 0):
+        # Round capacity up to a multiple of 8 so reallocations reuse compiled shapes.
+        nbrs = self._fn().allocate(position - jnp.asarray(self.origin))
+        k = nbrs.idx.shape[1]
+        extra = int(extra_capacity) + (-(k + extra_capacity)) % 8
+        if extra:
+            nbrs = self._fn().allocate(position - jnp.asarray(self.origin), extra_capacity=extra)
+        return nbrs
+
+    def update(self, position, nbrs):
+        return nbrs.update(position - jnp.asarray(self.origin, position.dtype))
+
+
+def overflowed(nbrs) -> bool:
+    """True when the list (or its cell list) ran out of room since allocation (host side)."""
+    return bool(nbrs.did_buffer_overflow)
+
+
+def brute_force_pairs(position: np.ndarray, cutoff: float) -> set:
+    """All ordered pairs (i, j), i != j, closer than cutoff: the reference for tests."""
+    d = np.linalg.norm(position[:, None, :] - position[None, :, :], axis=-1)
+    i, j = np.nonzero((d < cutoff) & ~np.eye(len(position), dtype=bool))
+    return set(zip(i.tolist(), j.tolist()))

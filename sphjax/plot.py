@@ -1,0 +1,103 @@
+"""Pictures (matplotlib, Agg): particle snapshots and the comparison with reference data."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from . import data, observe  # noqa: E402
+from .state import Phase  # noqa: E402
+
+PHASE_COLORS = {Phase.WATER: "tab:blue", Phase.SEDIMENT: "tab:brown", Phase.WALL: "0.3",
+                Phase.GATE: "tab:red"}
+
+
+def _frame_at(run, t):
+    return int(np.argmin(np.abs(run["time"] - t)))
+
+
+def snapshots(run, times, out_dir) -> list[Path]:
+    """One PNG per time with three panels: phase, |v| and pressure."""
+    out_dir = Path(out_dir)
+    dp = float(run["attrs"]["dp"])
+    phase = run["phase"]
+    fluid = phase <= Phase.SEDIMENT
+    paths = []
+    for t in times:
+        k = _frame_at(run, t)
+        pos = run["position"][k]
+        speed = np.linalg.norm(run["velocity"][k], axis=-1)
+        fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True, constrained_layout=True)
+        span = np.ptp(pos[:, 0]) or 1.0
+        size = max(0.2, (dp / span * 700) ** 2)
+        colors = [PHASE_COLORS[Phase(p)] for p in phase]
+        axes[0].scatter(pos[:, 0], pos[:, 1], c=colors, s=size, lw=0)
+        axes[0].set_title(f"phase, t = {run['time'][k]:.3f} s")
+        for ax, val, label, cmap in ((axes[1], speed, "|v| (m/s)", "viridis"),
+                                     (axes[2], run["pressure"][k], "pressure (Pa)", "coolwarm")):
+            ax.scatter(pos[~fluid, 0], pos[~fluid, 1], c="0.3", s=size, lw=0)
+            sc = ax.scatter(pos[fluid, 0], pos[fluid, 1], c=val[fluid], s=size, lw=0, cmap=cmap)
+            fig.colorbar(sc, ax=ax, label=label)
+        for ax in axes:
+            ax.set_aspect("equal")
+            ax.set_ylabel("y (m)")
+        axes[-1].set_xlabel("x (m)")
+        path = out_dir / f"snapshot_t{run['time'][k]:.3f}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def dam_break_curves(run):
+    """Front x(t) and residual column height h(t) of a dam-break run, column width a."""
+    nf = int(run["attrs"]["n_fluid"])
+    dp = float(run["attrs"]["dp"])
+    pos = run["position"][:, :nf]
+    x = np.array([float(observe.front(p, dp)) for p in pos])
+    hgt = np.array([float(observe.column_height(p, dp)) for p in pos])
+    a = x[0]
+    return run["time"], x, hgt, a
+
+
+def martin_moyce(run, out_dir, g: float = 9.81):
+    """Front Z(T) and residual height H(tau) against Martin & Moyce Tables 2 and 6, with eq. 26."""
+    t, x, hgt, a = dam_break_curves(run)
+    err = data.martin_moyce_errors(t, x, hgt, a=a, g=g)
+    T, Z = data.martin_moyce_front()
+    tau, H = data.martin_moyce_height()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    ax1.plot(t * np.sqrt(2 * g / a), x / a, "-", label=f"sphjax (eq. 26 error {100 * err['front']:.1f} %)")
+    ax1.plot(T, Z, "ko", mfc="none", label="Martin & Moyce 1952, Table 2")
+    ax1.plot(T, 1 + 2 * T, ":", c="0.6", label="Ritter (shallow water) 1 + 2T")
+    ax1.set(xlabel="T = t sqrt(2g/a)", ylabel="Z = x / a", xlim=(0, max(T.max(), 3.5) * 1.05),
+            ylim=(0.9, Z.max() * 1.3), title="surge front")
+    ax2.plot(t * np.sqrt(g / a), hgt / (2 * a), "-", label=f"sphjax (eq. 26 error {100 * err['height']:.1f} %)")
+    ax2.plot(tau, H, "ko", mfc="none", label="Martin & Moyce 1952, Table 6")
+    ax2.set(xlabel="tau = t sqrt(g/a)", ylabel="H = h / (2a)", title="residual column height")
+    for ax in (ax1, ax2):
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    path = Path(out_dir) / "martin_moyce.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path, err
+
+
+def energy(run, out_dir):
+    """Kinetic energy (eq. 27) of the fluid against time, log scale."""
+    nf = int(run["attrs"]["n_fluid"])
+    m = run["mass"][:nf]
+    ek = [float(observe.kinetic_energy(v[:nf], m)) for v in run["velocity"]]
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    ax.semilogy(run["time"], np.maximum(ek, 1e-30))
+    ax.set(xlabel="t (s)", ylabel="E_k (J/m)", title="kinetic energy, eq. 27")
+    ax.grid(alpha=0.3)
+    path = Path(out_dir) / "kinetic_energy.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

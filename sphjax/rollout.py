@@ -1,0 +1,154 @@
+"""Rollouts. Inside jit: `scan_steps`, one `lax.scan` over the pure step with an observe hook.
+On the host: `simulate`, the chunk loop (one chunk = one output frame) that checks the neighbour
+list for overflow (reallocate with more room and redo the chunk), stops on instability naming
+step, time and particle, hands every finished frame to a callback, and reports progress."""
+from __future__ import annotations
+
+import sys
+import time as _time
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import neighbors
+from .state import Phase, State
+
+MAX_REALLOCATIONS = 6
+
+
+class Unstable(RuntimeError):
+    """The run left the stable regime; the message names step, time, particle and the fix."""
+
+
+def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpoint=False):
+    """Run `n_steps` steps with lax.scan. Returns ((state, nbrs, report), observations).
+
+    report: min_dt_bound (), first_bad_step () int (-1: none), first_bad (): particle index.
+    observe(state) -> pytree is stacked over steps (None: nothing is stored).
+    checkpoint: wrap the step in jax.checkpoint (reverse-mode memory O(state) per step).
+    """
+    body_step = jax.checkpoint(step) if checkpoint else step
+
+    def body(carry, k):
+        st, nb, rep = carry
+        st, nb, diag = body_step(st, params, nb)
+        newly = diag["bad"] & (rep["first_bad_step"] < 0)
+        rep = dict(
+            min_dt_bound=jnp.minimum(rep["min_dt_bound"], diag["dt_bound"]),
+            first_bad_step=jnp.where(newly, k, rep["first_bad_step"]),
+            first_bad=jnp.where(newly, diag["first_bad"], rep["first_bad"]),
+        )
+        out = observe(st) if observe is not None else None
+        return (st, nb, rep), out
+
+    rep0 = dict(min_dt_bound=jnp.asarray(jnp.inf, state.density.dtype),
+                first_bad_step=jnp.asarray(-1, jnp.int32), first_bad=jnp.asarray(0, jnp.int32))
+    return jax.lax.scan(body, (state, nbrs, rep0), jnp.arange(n_steps, dtype=jnp.int32))
+
+
+def make_chunk(step, n_steps: int):
+    """Jitted chunk: (state, params, nbrs) -> (state, nbrs, report)."""
+
+    @jax.jit
+    def chunk(state, params, nbrs):
+        (state, nbrs, rep), _ = scan_steps(step, state, params, nbrs, n_steps)
+        return state, nbrs, rep
+
+    return chunk
+
+
+def initial_state(scene, particles) -> State:
+    dt = jnp.dtype(scene.precision)
+    return State(position=jnp.asarray(particles.position, dt),
+                 velocity=jnp.asarray(particles.velocity, dt),
+                 density=jnp.asarray(particles.density, dt),
+                 time=jnp.asarray(0.0, dt))
+
+
+def allocate(search, state, nbrs=None, *, attempt: int = 0):
+    """Allocate (or grow) the neighbour list on the host; the extra room grows per attempt."""
+    extra = 0 if nbrs is None else int(nbrs.idx.shape[1] * 0.5 * attempt) + 8
+    return search.allocate(state.position, extra_capacity=extra)
+
+
+def describe_bad(scene, particles, state: State, index: int, step_no: int, t: float) -> str:
+    i = int(index)
+    p = np.asarray(state.position[i])
+    v = np.asarray(state.velocity[i])
+    rho = float(state.density[i])
+    phase = Phase(int(particles.phase[i])).name.lower()
+    return (f"unstable at step {step_no} (t = {t:.5f} s): particle {i} ({phase}) at "
+            f"x = {p[0]:.4g} m, y = {p[1]:.4g} m has |v| = {np.linalg.norm(v):.4g} m/s, "
+            f"rho/rho0 = {rho / particles.rho0[i]:.4g}; lower `cfl` (now {scene.cfl}) or dp, "
+            f"or raise `c0`/`alpha`")
+
+
+def simulate(scene, particles, params, *, step=None, on_frame: Callable | None = None,
+             progress: bool = True, stream=sys.stderr):
+    """Run the scene to its last frame. Calls on_frame(k, state) for k = 0..n_frames.
+
+    Returns a summary dict (steps, wall time, particle-steps/s, worst dt ratio, reallocations).
+    Raises Unstable (frames already handed to on_frame are kept by the caller).
+    """
+    from .step import make_step, neighbor_search
+
+    step = step or make_step(scene, particles)
+    search = neighbor_search(scene)
+    chunk = make_chunk(step, scene.steps_per_frame)
+    state = initial_state(scene, particles)
+    nbrs = allocate(search, state)
+    if on_frame:
+        on_frame(0, state)
+    n_realloc, worst_ratio, compile_s = 0, 0.0, None
+    t_start = _time.perf_counter()
+    run_s = 0.0
+    for k in range(1, scene.n_frames + 1):
+        t0 = _time.perf_counter()
+        for attempt in range(1, MAX_REALLOCATIONS + 2):
+            new, new_nbrs, rep = chunk(state, params, nbrs)
+            bad_step = int(rep["first_bad_step"])
+            if not neighbors.overflowed(new_nbrs) or bad_step >= 0:
+                break
+            if attempt > MAX_REALLOCATIONS:
+                raise RuntimeError(f"neighbour list still overflows after {MAX_REALLOCATIONS} "
+                                   f"reallocations (capacity {new_nbrs.idx.shape[1]})")
+            nbrs = allocate(search, state, nbrs, attempt=attempt)
+            n_realloc += 1
+            if progress:
+                print(f"\nneighbour list overflow at frame {k}: reallocated with capacity "
+                      f"{nbrs.idx.shape[1]}, redoing the chunk", file=stream)
+        dt_chunk = _time.perf_counter() - t0
+        if k == 1:
+            compile_s = dt_chunk
+        else:
+            run_s += dt_chunk
+        if bad_step >= 0:
+            step_no = (k - 1) * scene.steps_per_frame + bad_step + 1
+            raise Unstable(describe_bad(scene, particles, new, int(rep["first_bad"]), step_no,
+                                        step_no * scene.dt))
+        state, nbrs = new, new_nbrs
+        worst_ratio = max(worst_ratio, scene.dt / float(rep["min_dt_bound"]))
+        if on_frame:
+            on_frame(k, state)
+        if progress:
+            _progress(scene, k, run_s, t_start, stream)
+    n_steps = scene.n_frames * scene.steps_per_frame
+    timed_steps = max(n_steps - scene.steps_per_frame, 1)
+    if progress:
+        print(file=stream)
+    return dict(
+        steps=n_steps, wall_s=_time.perf_counter() - t_start, first_chunk_s=compile_s,
+        particle_steps_per_s=(scene.n_fluid * timed_steps / run_s) if run_s > 0 else float("nan"),
+        worst_dt_ratio=worst_ratio, reallocations=n_realloc,
+        neighbor_capacity=int(nbrs.idx.shape[1]), final_state=state)
+
+
+def _progress(scene, k, run_s, t_start, stream):
+    t_sim = k * scene.steps_per_frame * scene.dt
+    t_end = scene.n_frames * scene.steps_per_frame * scene.dt
+    steps_per_s = (k - 1) * scene.steps_per_frame / run_s if run_s > 0 else float("nan")
+    eta = (scene.n_frames - k) * scene.steps_per_frame / steps_per_s if run_s > 0 else float("nan")
+    print(f"\rt = {t_sim:.3f}/{t_end:.3f} s  frame {k}/{scene.n_frames}  "
+          f"{steps_per_s:,.0f} steps/s  ETA {eta:,.0f} s   ", end="", file=stream, flush=True)

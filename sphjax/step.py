@@ -1,0 +1,102 @@
+"""`make_step(scene, particles)` -> pure `step(state, params, nbrs) -> (state, nbrs, diag)`.
+
+This is the only place where the terms of PHYSICS.md are assembled; the scene's flags decide
+which are traced. Rates are computed for the fluid rows; boundary rows follow their prescribed
+motion (walls fixed).
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from . import boundaries, integrate, pairs as pairs_mod
+from .neighbors import NeighborSearch
+from .physics import Fields, continuity, eos, pressure, viscosity, xsph
+from .state import State
+
+CONTINUITY = {"eq12": continuity.single_phase, "eq13": continuity.two_phase}
+PRESSURE = {"eq6": pressure.single_phase, "eq7": pressure.two_phase}
+
+
+def neighbor_search(scene) -> NeighborSearch:
+    return NeighborSearch(origin=scene.origin, box=scene.box, cutoff=scene.cutoff,
+                          skin=scene.skin, capacity_multiplier=scene.capacity_multiplier)
+
+
+def make_rates(scene, particles):
+    """rates(y, t, params, idx) for y = (position, velocity, density) of the fluid rows."""
+    nf, h, dp = scene.n_fluid, scene.h, scene.dp
+    dtype = jnp.dtype(scene.precision)
+    mass = jnp.asarray(particles.mass, dtype)
+    rho0 = jnp.asarray(particles.rho0, dtype)
+    normal = jnp.asarray(particles.normal, dtype)
+    wall_pos = jnp.asarray(particles.position[nf:], dtype)
+    wall_vel = jnp.asarray(particles.velocity[nf:], dtype)
+    wall_rho = rho0[nf:]
+    cont = CONTINUITY[scene.continuity]
+    press = PRESSURE[scene.pressure]
+
+    def rates(y, t, params, idx):
+        pos_f, vel_f, rho_f = y
+        pos = jnp.concatenate([pos_f, wall_pos])
+        vel = jnp.concatenate([vel_f, wall_vel])
+        rho = jnp.concatenate([rho_f, wall_rho])
+        pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h)
+        mu = jnp.full_like(rho, params.mu_water) if scene.laminar_viscosity else None
+        f = Fields(rho=rho, p=eos.pressure(rho, rho0, params.c0),
+                   c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=mu)
+
+        drho = cont(pr, f, nf)
+        m = viscosity.m_ij(pr, h)
+        pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
+        acc = press(pr, f, pi, nf)
+        if scene.laminar_viscosity:
+            acc = acc + viscosity.laminar(pr, f, nf, h)
+        acc = acc + boundaries.repulsion(pr, normal, params, dp)
+        acc = acc + jnp.stack([jnp.zeros((), dtype), -params.gravity]).astype(dtype)
+        drdt = vel_f + xsph.correction(pr, f, params, nf) if scene.xsph else vel_f
+
+        aux = dict(
+            max_accel=jnp.max(jnp.linalg.norm(acc, axis=-1)),
+            max_c=jnp.max(f.c[:nf]),
+            max_m=jnp.max(jnp.abs(m)),
+            min_rho_over_mu=jnp.min(rho_f / mu[:nf]) if mu is not None else jnp.inf,
+        )
+        return (drdt, acc, drho), aux
+
+    return rates
+
+
+def make_step(scene, particles):
+    """Pure step: (State, Params, NeighborList) -> (State, NeighborList, diag).
+
+    diag: dt_bound () the stable step of eq. 19-21 at t^n; bad () bool, some fluid particle is
+    non-finite, faster than c0, or its density left [0.5, 1.5] rho0; first_bad () its index.
+    """
+    nf, dt = scene.n_fluid, scene.dt
+    rates = make_rates(scene, particles)
+    search = neighbor_search(scene)
+    rho0_f = jnp.asarray(particles.rho0[:nf], jnp.dtype(scene.precision))
+
+    def step(state: State, params, nbrs):
+        nbrs = search.update(state.position, nbrs)
+        y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
+        y, aux = integrate.predictor_corrector(
+            lambda yy, t: rates(yy, t, params, nbrs.idx), y, state.time, dt)
+        pos_f, vel_f, rho_f = y
+        new = state.replace(
+            position=state.position.at[:nf].set(pos_f),
+            velocity=state.velocity.at[:nf].set(vel_f),
+            density=state.density.at[:nf].set(rho_f),
+            time=state.time + dt,
+        )
+        dt_bound = integrate.step_bound(scene.h, alpha=params.alpha, beta=params.beta,
+                                        cfl=scene.cfl, **aux)
+        speed = jnp.linalg.norm(vel_f, axis=-1)
+        ratio = rho_f / rho0_f
+        bad = ~(jnp.all(jnp.isfinite(pos_f), axis=-1) & (speed < params.c0)
+                & (ratio > 0.5) & (ratio < 1.5))
+        diag = dict(dt_bound=dt_bound, bad=jnp.any(bad), first_bad=jnp.argmax(bad))
+        return new, nbrs, diag
+
+    return step
