@@ -12,7 +12,51 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from . import kernels
+
 Q_MIN = 0.01
+
+
+def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
+    """Pressure of each boundary particle b, Pa, (Nb,): Adami, Hu & Adams (2012), eq. 27,
+    the kernel average of its fluid neighbours plus the hydrostatic correction (static walls),
+      p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / sum_f W_bf)   (0 with no fluid near).
+    sphjax's addition to the paper's walls, see `wall_support`."""
+    n = position.shape[0]
+    jb = idx[n_fluid:]
+    fluid = jb < n_fluid
+    jc = jnp.where(fluid, jb, 0)
+    r = position[n_fluid:, None, :] - position[jc]
+    q = jnp.sqrt(jnp.sum(r * r, axis=-1)) / h
+    w = jnp.where(fluid, kernels.w(q, h), 0.0)
+    num = jnp.sum(w * (p[jc] - rho[jc] * gravity * r[..., 1]), axis=1)
+    den = jnp.sum(w, axis=1)
+    # Clamped at 0: above a free surface the hydrostatic term turns negative and the wall would
+    # suck fluid up along itself (measured: unstable within 0.1 s in the still tank).
+    return jnp.where(den > 0, jnp.maximum(num / jnp.where(den > 0, den, 1.0), 0.0), 0.0)
+
+
+def wall_continuity(pairs, f):
+    """Density rate from the boundary neighbours (eq. 12 over the wall rows): a particle moving
+    into a wall is compressed by it. kg/m^3/s, (Nf,)."""
+    return jnp.sum(f.mass[pairs.j] * jnp.sum(pairs.v * pairs.gradw_wall, axis=-1), axis=1)
+
+
+def wall_support(pairs, f, n_fluid: int):
+    """Pressure gradient from the boundary particles, m/s^2, (Nf, 2) (sphjax's addition).
+
+    The two boundary rows sit where the missing fluid rows would be; with the pressure of
+    `wall_pressure` (and the density the EOS gives it, in f.p and f.rho) they enter eq. 6 as
+    ordinary neighbours, -sum_b m_b (p_i/rho_i^2 + p_b/rho_b^2) grad_i W_ib, and `wall_continuity`
+    adds them to eq. 12. This restores the kernel support cut by the wall. Measured on the still
+    tank (0.5 m, dp 0.025, 2 s): with repulsion alone eq. 6 pushes every wall-adjacent particle
+    into the wall with ~2 p / (rho h) and the tank sloshes (E_k ~ 2-15 J/m, mean |v| ~ 0.1 m/s);
+    a mirror pressure p_b = p_i, or Adami's p_b without wall continuity, blow up; this form gives
+    E_k ~ 0.03 J/m (mean |v| ~ 1 cm/s). The repulsion stays as the paper's guard.
+    """
+    pr = f.p / (f.rho * f.rho)
+    bracket = pr[:n_fluid, None] + pr[pairs.j]
+    return -jnp.sum((f.mass[pairs.j] * bracket)[..., None] * pairs.gradw_wall, axis=1)
 
 
 def repulsion(pairs, normal, params, dp: float):

@@ -50,6 +50,7 @@ SCHEMA = {
     "physics.laminar_viscosity": ("bool", True, None),
     "physics.xsph": ("bool", True, None),
     "wall.A": ("float", 0.0, NONNEG),  # 0: Monaghan & Kos scaling 0.01 c0^2 / h
+    "wall.mirror_pressure": ("bool", True, None),
     "neighbors.skin_over_dp": ("float", 0.3, NONNEG),
     "neighbors.capacity_multiplier": ("float", 1.25, (1.0, 4.0)),
     "plot.times": ("list", [], NONNEG),
@@ -248,22 +249,29 @@ def params_of(cfg, dtype="float32") -> Params:
 
 
 def _walls(cfg):
-    """Floor, left and right walls: one row of boundary particles at spacing dp, corners doubled.
+    """Two rows of boundary particles on a dp lattice outside the tank's faces (x = 0, x = L,
+    y = 0), at dp/2 and 3dp/2 beyond them: where the fluid lattice would continue.
 
-    The rows lie dp/2 outside the tank's faces (x = 0, x = L, y = 0), so the first fluid row
-    (at dp/2 inside) starts one spacing dp from them, where the repulsion R(y) of eq. 18 is zero:
-    a fluid at rest is not kicked off the walls at t = 0, and the fluid's volume fills the tank
-    exactly (a column of width a has its front at x = a)."""
+    The inner row is one spacing dp from the first fluid row, where the repulsion R(y) of eq. 18
+    is zero, so fluid at rest is not kicked off the walls at t = 0, and the fluid's volume fills
+    the tank exactly (a column of width a has its front at x = a). Both rows support the
+    pressure gradient (boundaries.mirror_pressure). Normals point into the tank; the corner
+    squares get the diagonal."""
     L, H, dp = cfg["tank.length"], cfg["tank.height"], cfg["dp"]
-    nx, ny = int(round(L / dp)) + 2, int(round(H / dp)) + 1
-    xs, ys = np.linspace(-0.5 * dp, L + 0.5 * dp, nx), np.linspace(-0.5 * dp, H, ny)
-    floor = np.stack([xs, np.full_like(xs, -0.5 * dp)], 1)
-    left = np.stack([np.full_like(ys, -0.5 * dp), ys], 1)
-    right = np.stack([np.full_like(ys, L + 0.5 * dp), ys], 1)
-    pos = np.concatenate([floor, left, right])
-    normal = np.concatenate([np.tile([0.0, 1.0], (nx, 1)), np.tile([1.0, 0.0], (ny, 1)),
-                             np.tile([-1.0, 0.0], (ny, 1))])
-    return pos, normal
+    nx, ny = int(round(L / dp)), int(round(H / dp))
+    xs = dp * (np.arange(-2, nx + 2) + 0.5)
+    ys = dp * (np.arange(-2, ny) + 0.5)
+    gx, gy = np.meshgrid(xs, ys)
+    gx, gy = gx.ravel(), gy.ravel()
+    left, right, below = gx < 0, gx > L, gy < 0
+    keep = left | right | below
+    gx, gy, left, right, below = gx[keep], gy[keep], left[keep], right[keep], below[keep]
+    normal = np.zeros((len(gx), 2))
+    normal[below, 1] = 1.0
+    normal[left, 0] = 1.0
+    normal[right, 0] = -1.0
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    return np.stack([gx, gy], 1), normal
 
 
 def _blocks(cfg):
@@ -317,6 +325,7 @@ def build(cfg):
         artificial_viscosity=cfg["physics.artificial_viscosity"],
         laminar_viscosity=cfg["physics.laminar_viscosity"] and cfg["water.mu"] > 0,
         xsph=cfg["physics.xsph"] and cfg["eps_xsph"] > 0,
+        wall_pressure=cfg["wall.mirror_pressure"],
         skin=cfg["neighbors.skin_over_dp"] * dp,
         capacity_multiplier=cfg["neighbors.capacity_multiplier"],
         origin=(-margin, -margin), box=(L + 2 * margin, H + 2 * margin),

@@ -60,7 +60,9 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
           f"frame, which includes compilation: {summary['first_chunk_s']:.1f} s)", file=sys.stderr)
     if "martin_moyce_front_error" in summary:
         print(f"Martin & Moyce eq. 26 error: front {100 * summary['martin_moyce_front_error']:.2f} %, "
-              f"residual height {100 * summary['martin_moyce_height_error']:.2f} %", file=sys.stderr)
+              f"residual height {100 * summary['martin_moyce_height_error']:.2f} % (front delayed "
+              f"by the best dT = {summary['martin_moyce_front_best_shift_T']:.3f}: "
+              f"{100 * summary['martin_moyce_front_error_shifted']:.2f} %)", file=sys.stderr)
     return summary
 
 
@@ -84,7 +86,9 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
     if cfg["plot.martin_moyce"] and len(run["time"]) > 1:
         _, err = plot.martin_moyce(run, out, g=cfg["gravity"])
         figures = dict(martin_moyce_front_error=err["front"],
-                       martin_moyce_height_error=err["height"])
+                       martin_moyce_height_error=err["height"],
+                       martin_moyce_front_best_shift_T=err["front_best_shift_T"],
+                       martin_moyce_front_error_shifted=err["front_shifted"])
     return figures
 
 

@@ -44,5 +44,11 @@ def martin_moyce_errors(t, front_x, height, *, a: float, g: float) -> dict:
     zf = np.interp(T[kf], Ts, np.asarray(front_x) / a)
     hh = np.interp(tau[kh], taus, np.asarray(height) / (2.0 * a))
     rms = lambda e, s: float(np.sqrt(np.mean(((e - s) / e) ** 2)))
+    # Diagnostic, not the acceptance figure: the error left once the simulated front is delayed
+    # by the best shift dT in [0, 1] (a finite release time in the experiment would show so).
+    shifts = np.linspace(0.0, 1.0, 201)
+    shifted = [rms(Z[kf], np.interp(T[kf] - s, Ts, np.asarray(front_x) / a)) for s in shifts]
+    best = int(np.argmin(shifted))
     return dict(front=rms(Z[kf], zf), n_front=int(kf.sum()),
-                height=rms(H[kh], hh), n_height=int(kh.sum()))
+                height=rms(H[kh], hh), n_height=int(kh.sum()),
+                front_best_shift_T=float(shifts[best]), front_shifted=float(shifted[best]))

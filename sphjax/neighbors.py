@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
@@ -39,17 +40,25 @@ class NeighborSearch:
             format=partition.Dense,
         )
 
+    def _shift(self, position):
+        return position - jnp.asarray(self.origin, position.dtype)[None, :]
+
     def allocate(self, position, extra_capacity: int = 0):
+        with jax.numpy_rank_promotion("allow"):  # jax-md broadcasts implicitly
+            return self._allocate(position, extra_capacity)
+
+    def _allocate(self, position, extra_capacity):
         # Round capacity up to a multiple of 8 so reallocations reuse compiled shapes.
-        nbrs = self._fn().allocate(position - jnp.asarray(self.origin))
+        nbrs = self._fn().allocate(self._shift(position))
         k = nbrs.idx.shape[1]
         extra = int(extra_capacity) + (-(k + extra_capacity)) % 8
         if extra:
-            nbrs = self._fn().allocate(position - jnp.asarray(self.origin), extra_capacity=extra)
+            nbrs = self._fn().allocate(self._shift(position), extra_capacity=extra)
         return nbrs
 
     def update(self, position, nbrs):
-        return nbrs.update(position - jnp.asarray(self.origin, position.dtype))
+        with jax.numpy_rank_promotion("allow"):
+            return nbrs.update(self._shift(position))
 
 
 def overflowed(nbrs) -> bool:

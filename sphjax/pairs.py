@@ -8,6 +8,7 @@ For the Nf fluid rows of the neighbour list (fluid particles come first in every
   r2     (Nf, K) |r_ij|^2, m^2
   w      (Nf, K) W_ij, 1/m^2 (zero outside the fluid mask)
   gradw  (Nf, K, 2) grad_i W_ij, 1/m^3 (zero outside the fluid mask)
+  gradw_wall (Nf, K, 2) grad_i W_ib for boundary neighbours within the support (else zero)
   v      (Nf, K, 2) v_ij = v_i - v_j, m/s
 """
 from __future__ import annotations
@@ -30,6 +31,7 @@ class Pairs:
     r2: jax.Array
     w: jax.Array
     gradw: jax.Array
+    gradw_wall: jax.Array
     v: jax.Array
 
 
@@ -51,6 +53,9 @@ def build(position, velocity, idx, *, n_fluid: int, h: float) -> Pairs:
     fluid = valid & (j < n_fluid) & (q < kernels.SUPPORT)
     wall = valid & (j >= n_fluid)
     w = jnp.where(fluid, kernels.w(q, h), 0.0)
-    gradw = r * jnp.where(fluid, kernels.f_over_r(q, h), 0.0)[..., None]
+    f = kernels.f_over_r(q, h)
+    gradw = r * jnp.where(fluid, f, 0.0)[..., None]
+    gradw_wall = r * jnp.where(wall & (q < kernels.SUPPORT), f, 0.0)[..., None]
     v = velocity[:n_fluid, None, :] - velocity[jc]
-    return Pairs(j=jc, fluid=fluid, wall=wall, r=r, r2=r2, w=w, gradw=gradw, v=v)
+    return Pairs(j=jc, fluid=fluid, wall=wall, r=r, r2=r2, w=w, gradw=gradw,
+                 gradw_wall=gradw_wall, v=v)

@@ -31,11 +31,19 @@ def snapshots(run, times, out_dir) -> list[Path]:
         k = _frame_at(run, t)
         pos = run["position"][k]
         speed = np.linalg.norm(run["velocity"][k], axis=-1)
-        fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True, constrained_layout=True)
-        span = np.ptp(pos[:, 0]) or 1.0
-        size = max(0.2, (dp / span * 700) ** 2)
+        xspan, yspan = np.ptp(pos[:, 0]) or 1.0, np.ptp(pos[:, 1]) or 1.0
+        width = 9.0
+        panel_h = min(4.0, max(1.5, 0.8 * width * yspan / xspan))
+        fig, axes = plt.subplots(3, 1, figsize=(width, 3 * panel_h + 0.6), sharex=True,
+                                 constrained_layout=True)
+        points_per_m = min(0.8 * width * 72 / xspan, 0.8 * panel_h * 72 / yspan)
+        size = max(0.05, (0.9 * dp * points_per_m) ** 2)
         colors = [PHASE_COLORS[Phase(p)] for p in phase]
         axes[0].scatter(pos[:, 0], pos[:, 1], c=colors, s=size, lw=0)
+        sm = plt.cm.ScalarMappable(cmap=matplotlib.colors.ListedColormap(list(PHASE_COLORS.values())),
+                                   norm=matplotlib.colors.BoundaryNorm(np.arange(5) - 0.5, 4))
+        cb = fig.colorbar(sm, ax=axes[0], ticks=range(4))
+        cb.ax.set_yticklabels([p.name.lower() for p in PHASE_COLORS])
         axes[0].set_title(f"phase, t = {run['time'][k]:.3f} s")
         for ax, val, label, cmap in ((axes[1], speed, "|v| (m/s)", "viridis"),
                                      (axes[2], run["pressure"][k], "pressure (Pa)", "coolwarm")):

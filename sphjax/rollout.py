@@ -68,8 +68,9 @@ def initial_state(scene, particles) -> State:
 
 
 def allocate(search, state, nbrs=None, *, attempt: int = 0):
-    """Allocate (or grow) the neighbour list on the host; the extra room grows per attempt."""
-    extra = 0 if nbrs is None else int(nbrs.idx.shape[1] * 0.5 * attempt) + 8
+    """Allocate (or grow) the neighbour list on the host: capacity_multiplier x the current
+    occupancy, plus 8 more slots per failed attempt (jax-md rounds to our multiple of 8)."""
+    extra = 0 if nbrs is None else 8 * attempt
     return search.allocate(state.position, extra_capacity=extra)
 
 
@@ -86,11 +87,12 @@ def describe_bad(scene, particles, state: State, index: int, step_no: int, t: fl
 
 
 def simulate(scene, particles, params, *, step=None, on_frame: Callable | None = None,
-             progress: bool = True, stream=sys.stderr):
+             progress: bool = True, stream=sys.stderr, nbrs=None):
     """Run the scene to its last frame. Calls on_frame(k, state) for k = 0..n_frames.
 
     Returns a summary dict (steps, wall time, particle-steps/s, worst dt ratio, reallocations).
     Raises Unstable (frames already handed to on_frame are kept by the caller).
+    nbrs: a neighbour list to start from (default: allocated from the initial state).
     """
     from .step import make_step, neighbor_search
 
@@ -98,7 +100,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     search = neighbor_search(scene)
     chunk = make_chunk(step, scene.steps_per_frame)
     state = initial_state(scene, particles)
-    nbrs = allocate(search, state)
+    nbrs = allocate(search, state) if nbrs is None else nbrs
     if on_frame:
         on_frame(0, state)
     n_realloc, worst_ratio, compile_s = 0, 0.0, None
@@ -109,7 +111,9 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         for attempt in range(1, MAX_REALLOCATIONS + 2):
             new, new_nbrs, rep = chunk(state, params, nbrs)
             bad_step = int(rep["first_bad_step"])
-            if not neighbors.overflowed(new_nbrs) or bad_step >= 0:
+            # An overflowed chunk is redone first (its instability may be the missing pairs);
+            # one that is still unstable with more room is reported as unstable.
+            if not neighbors.overflowed(new_nbrs) or (bad_step >= 0 and attempt > 1):
                 break
             if attempt > MAX_REALLOCATIONS:
                 raise RuntimeError(f"neighbour list still overflows after {MAX_REALLOCATIONS} "

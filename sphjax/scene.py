@@ -24,6 +24,7 @@ class Scene:
     artificial_viscosity: bool = True
     laminar_viscosity: bool = True
     xsph: bool = True
+    wall_pressure: bool = True   # boundary rows support the pressure gradient (boundaries.py)
     skin: float = 0.0            # Verlet skin, m
     capacity_multiplier: float = 1.25
     origin: tuple = (0.0, 0.0)   # lower-left corner of the neighbour-search box, m

@@ -42,24 +42,34 @@ def make_rates(scene, particles):
         vel = jnp.concatenate([vel_f, wall_vel])
         rho = jnp.concatenate([rho_f, wall_rho])
         pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h)
+        p = eos.pressure(rho, rho0, params.c0)
+        if scene.wall_pressure:
+            p_wall = boundaries.wall_pressure(pos, p, rho, idx, n_fluid=nf, h=h,
+                                              gravity=params.gravity)
+            p = jnp.concatenate([p[:nf], p_wall])
+            rho = jnp.concatenate([rho_f, eos.density(p_wall, wall_rho, params.c0)])
         mu = jnp.full_like(rho, params.mu_water) if scene.laminar_viscosity else None
-        f = Fields(rho=rho, p=eos.pressure(rho, rho0, params.c0),
+        f = Fields(rho=rho, p=p,
                    c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=mu)
 
         drho = cont(pr, f, nf)
+        if scene.wall_pressure:
+            drho = drho + boundaries.wall_continuity(pr, f)
         m = viscosity.m_ij(pr, h)
         pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
         acc = press(pr, f, pi, nf)
         if scene.laminar_viscosity:
             acc = acc + viscosity.laminar(pr, f, nf, h)
         acc = acc + boundaries.repulsion(pr, normal, params, dp)
-        acc = acc + jnp.stack([jnp.zeros((), dtype), -params.gravity]).astype(dtype)
+        if scene.wall_pressure:
+            acc = acc + boundaries.wall_support(pr, f, nf)
+        acc = acc.at[:, 1].add(-params.gravity)
         drdt = vel_f + xsph.correction(pr, f, params, nf) if scene.xsph else vel_f
 
         aux = dict(
             max_accel=jnp.max(jnp.linalg.norm(acc, axis=-1)),
             max_c=jnp.max(f.c[:nf]),
-            max_m=jnp.max(jnp.abs(m)),
+            max_m=jnp.max(jnp.abs(m), initial=0.0),
             min_rho_over_mu=jnp.min(rho_f / mu[:nf]) if mu is not None else jnp.inf,
         )
         return (drdt, acc, drho), aux
@@ -96,7 +106,7 @@ def make_step(scene, particles):
         ratio = rho_f / rho0_f
         bad = ~(jnp.all(jnp.isfinite(pos_f), axis=-1) & (speed < params.c0)
                 & (ratio > 0.5) & (ratio < 1.5))
-        diag = dict(dt_bound=dt_bound, bad=jnp.any(bad), first_bad=jnp.argmax(bad))
+        diag = dict(dt_bound=dt_bound, bad=jnp.any(bad), first_bad=jnp.argmax(bad).astype(jnp.int32))
         return new, nbrs, diag
 
     return step

@@ -1,0 +1,79 @@
+import h5py
+import numpy as np
+import pytest
+
+from sphjax import Phase
+from sphjax.cli import main
+
+CASE = "cases/still_tank.toml"
+COARSE = ["--set", "dp=0.05", "--set", "t_end=0.1"]
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["dpp=0.02"], "error: dpp = 0.02: unknown key (did you mean 'dp'?)"),
+    (["dp=abc"], "error: dp = 'abc': expected a positive number"),
+    (["t_end=-1"], "error: t_end = -1: expected a positive number"),
+    (["physics.continuity=eq99"], "error: physics.continuity = 'eq99': expected one of 'eq12', 'eq13'"),
+    (["blocks.0.width=0.8"], "error: blocks.0 = x 0.0..0.8 m, y 0.0..0.5 m: outside the tank (0..0.5 m, 0..0.7 m)"),
+    (["dp=0.4"], "error: dp = 0.4: too coarse, blocks.0.width = 0.5 m holds 1 particle(s) across; need dp <= 0.25"),
+    (["dp"], "error: --set 'dp': expected key=value, e.g. --set dp=0.02"),
+    (["precision=float16"], "error: precision = 'float16': expected one of 'float32', 'float64'"),
+])
+def test_bad_input_one_line_error(overrides, message, capsys, tmp_path):
+    argv = ["run", CASE, "--out", str(tmp_path / "o")]
+    for o in overrides:
+        argv += ["--set", o]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(message), err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+def test_bad_case_file(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(open(CASE).read().replace("c0 = 32.0", "c0 = \"fast\""))
+    assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.strip() == "error: c0 = 'fast': expected a positive number"
+    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_low_c0_is_warned_not_refused(tmp_path, capsys):
+    assert main(["run", CASE, "--out", str(tmp_path), "--quiet", *COARSE, "--set", "c0=20"]) == 0
+    assert "warning: c0 = 20.0 m/s is below 10 sqrt(2 g H)" in capsys.readouterr().err
+
+
+def test_smoke_run_writes_documented_hdf5(tmp_path):
+    assert main(["run", CASE, "--out", str(tmp_path), "--quiet", *COARSE]) == 0
+    with h5py.File(tmp_path / "run.h5") as f:
+        n_frames, n = f["position"].shape[:2]
+        assert n_frames == 3 and f["time"].shape == (3,)
+        assert f["velocity"].shape == (3, n, 2)
+        assert f["density"].shape == f["pressure"].shape == (3, n)
+        phase = f["phase"][()]
+        nf = f.attrs["n_fluid"]
+        assert set(phase[:nf]) == {Phase.WATER} and set(phase[nf:]) == {Phase.WALL}
+        assert f.attrs["status"] == "complete" and f.attrs["dp"] == 0.05
+        assert "still_tank" in f.attrs["case"] and f.attrs["version"]
+        np.testing.assert_allclose(f["time"][()], [0.0, 0.05, 0.1], atol=1e-6)
+    assert (tmp_path / "run.xdmf").read_text().count("<Grid Name=\"frame") == 3
+    assert list(tmp_path.glob("snapshot_*.png")) and (tmp_path / "kinetic_energy.png").exists()
+    assert main(["plot", str(tmp_path), "--times", "0.05"]) == 0
+    assert (tmp_path / "snapshot_t0.050.png").exists()
+
+
+def test_unstable_run_stops_with_message_and_keeps_frames(tmp_path, capsys):
+    code = None
+    try:
+        code = main(["run", CASE, "--out", str(tmp_path), "--quiet", "--set", "dp=0.05",
+                     "--set", "t_end=2", "--set", "cfl=6"])
+    except SystemExit as e:
+        code = e.code
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "error: unstable at step" in err and "particle" in err and "lower `cfl`" in err
+    with h5py.File(tmp_path / "run.h5") as f:
+        assert f["time"].shape[0] >= 1
+        assert np.all(np.isfinite(f["position"][()]))  # no NaN frame written
+        assert f.attrs["status"].startswith("unstable at step")

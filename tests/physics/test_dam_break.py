@@ -1,0 +1,27 @@
+"""Dam break vs Martin & Moyce (1952), n^2 = 2, at the coarse test resolution dp = a/25.
+
+Bounds (eq. 26, relative RMS over the Table 2 / Table 6 points up to T = 3.5):
+front <= 15 % (measured 11.6 % at dp = 0.04, 12.9 % at dp = 0.02: the simulated front leads the
+experiment from T ~ 0.8 on, see README "Validation"), residual height <= 5 % (measured 1.8 %).
+"""
+import numpy as np
+
+from sphjax import data, observe
+
+
+def test_dam_break_against_martin_moyce(run_case):
+    scene, particles, frames, summary = run_case("dam_break", "dp=0.04")
+    nf, dp = scene.n_fluid, scene.dp
+    t = np.array([float(f.time) for f in frames])
+    x = np.array([float(observe.front(f.position[:nf], dp)) for f in frames])
+    h = np.array([float(observe.column_height(f.position[:nf], dp)) for f in frames])
+    assert abs(x[0] - 1.0) < 1e-6 and abs(h[0] - 2.0) < 1e-6  # a = 1 m, 2a = 2 m
+    err = data.martin_moyce_errors(t, x, h, a=1.0, g=9.81)
+    assert err["n_front"] == 15 and err["n_height"] >= 9
+    assert err["front"] < 0.15, err
+    assert err["height"] < 0.05, err
+    # the front never outruns the shallow-water (Ritter) bound x = a + 2 sqrt(g 2a) t
+    assert np.all(x <= 1.0 + 2.0 * np.sqrt(9.81 * 2.0) * t + dp)
+    # mass is carried by particles: nobody lost through the floor or the back wall
+    pos = np.asarray(frames[-1].position[:nf])
+    assert pos[:, 1].min() > 0.0 and pos[:, 0].min() > 0.0
