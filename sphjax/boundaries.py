@@ -59,11 +59,18 @@ def wall_support(pairs, f, n_fluid: int):
     return -jnp.sum((f.mass[pairs.j] * bracket)[..., None] * pairs.gradw_wall, axis=1)
 
 
-def repulsion(pairs, normal, params, dp: float):
-    """Acceleration from all boundary neighbours, m/s^2, (Nf, 2). normal: (N, 2)."""
+def repulsion(pairs, normal, params, dp: float, *, two_sided=None):
+    """Acceleration from all boundary neighbours, m/s^2, (Nf, 2). normal: (N, 2).
+
+    two_sided: (N,) bool or None; such particles (the gate, a thin plate with fluid on both
+    sides once lifted) push along +n or -n, whichever side the fluid particle is on."""
     n = normal[pairs.j]
     t = jnp.stack([-n[..., 1], n[..., 0]], axis=-1)
     y = jnp.sum(pairs.r * n, axis=-1)
+    if two_sided is not None:
+        flip = two_sided[pairs.j] & (y < 0.0)
+        n = jnp.where(flip[..., None], -n, n)
+        y = jnp.where(flip, -y, y)
     x = jnp.abs(jnp.sum(pairs.r * t, axis=-1))
     px = jnp.where(x < dp, 0.5 * (1.0 + jnp.cos(jnp.pi * jnp.minimum(x, dp) / dp)), 0.0)
     q = jnp.clip(y / dp, Q_MIN, 1.0)

@@ -7,6 +7,7 @@ file, and every `--set key=value`, is validated before any JAX work; a bad value
 from __future__ import annotations
 
 import copy
+import sys
 import math
 import tomllib
 from importlib import resources
@@ -53,11 +54,29 @@ SCHEMA = {
     "wall.mirror_pressure": ("bool", True, None),
     "neighbors.skin_over_dp": ("float", 0.3, NONNEG),
     "neighbors.capacity_multiplier": ("float", 1.25, (1.0, 4.0)),
+    "sediment.rho0": ("float", 1650.0, POS),
+    "sediment.law": ("str", "bingham_cross", ("newtonian", "bingham", "cross", "bingham_cross", "hbp")),
+    "sediment.mu_B": ("float", 0.01, POS),
+    "sediment.tau_B": ("float", 250.0, POS),
+    "sediment.mu_max": ("float", 10.0, POS),
+    "sediment.mu_0": ("float", 10.0, POS),
+    "sediment.cross_K": ("float", 1.0, POS),
+    "sediment.cross_m": ("float", 1.0, POS),
+    "sediment.K": ("float", 0.01, POS),
+    "sediment.n": ("float", 1.0, POS),
+    "sediment.m_reg": ("float", 100.0, POS),
+    "gate.x": ("float", None, NONNEG),
+    "gate.speed": ("float", None, NONNEG),
+    "gate.height": ("float", None, POS),
+    "gate.bottom": ("float", 0.0, NONNEG),
+    "observe.stations": ("list", [], NONNEG),
+    "observe.profile_times": ("list", [], NONNEG),
     "plot.times": ("list", [], NONNEG),
     "plot.martin_moyce": ("bool", False, None),
 }
+OPTIONAL_TABLES = ("gate",)  # their required keys are required only when the table is given
 BLOCK_SCHEMA = {
-    "phase": ("str", "water", ("water",)),
+    "phase": ("str", "water", ("water", "sediment")),
     "x": ("float", 0.0, NONNEG),
     "y": ("float", 0.0, NONNEG),
     "width": ("float", None, POS),
@@ -121,16 +140,34 @@ def validate(raw: dict) -> dict:
                             f"allowed keys: {', '.join(SCHEMA)}, blocks")
         kind, _, allowed = SCHEMA[key]
         cfg[key] = _check(key, value, kind, allowed)
+    present = {t: t in raw for t in OPTIONAL_TABLES}
     for key, (kind, default, _) in SCHEMA.items():
+        table = key.split(".")[0]
         if key not in cfg:
-            if default is None:
+            if default is None and not present.get(table, True):
+                cfg[key] = None
+            elif default is None:
                 raise CaseError(f"{key}: missing; it is required ({SCHEMA[key][2]})")
             cfg[key] = copy.deepcopy(default)
     if not isinstance(blocks, list) or not blocks:
         raise CaseError(f"blocks = {blocks!r}: expected at least one [[blocks]] table")
     cfg["blocks"] = [_validate_block(i, b) for i, b in enumerate(blocks)]
+    cfg["gate"] = present["gate"]
+    cfg["has_sediment"] = any(b["phase"] == "sediment" for b in cfg["blocks"])
     _check_geometry(cfg)
+    _check_rheology(cfg)
     return cfg
+
+
+def _check_rheology(cfg):
+    if not cfg["has_sediment"]:
+        return
+    law, mu_b, cap = cfg["sediment.law"], cfg["sediment.mu_B"], cfg["sediment.mu_max"]
+    if law != "newtonian" and cap <= mu_b:
+        raise CaseError(f"sediment.mu_max = {cap}: must exceed sediment.mu_B = {mu_b}")
+    if law == "bingham_cross" and cap < 1000.0 * mu_b:
+        print(f"note: sediment.mu_max = {cap} Pa s caps the Bingham-Cross mu_0 = 1000 mu_B = "
+              f"{1000 * mu_b:g} Pa s", file=sys.stderr)
 
 
 def _validate_block(i, b):
@@ -161,6 +198,11 @@ def _check_geometry(cfg):
             if round(b[side] / dp) < 2:
                 raise CaseError(f"dp = {dp}: too coarse, blocks.{i}.{side} = {b[side]} m holds "
                                 f"{round(b[side] / dp)} particle(s) across; need dp <= {b[side] / 2}")
+    if cfg["gate"]:
+        g = cfg["gate.x"]
+        if not 0.0 < g < L or cfg["gate.height"] > H + 1e-9:
+            raise CaseError(f"gate.x = {g}, gate.height = {cfg['gate.height']}: the gate must "
+                            f"stand inside the tank (0 < x < {L} m, height <= {H} m)")
     if cfg["output_interval"] > cfg["t_end"]:
         raise CaseError(f"output_interval = {cfg['output_interval']}: must not exceed "
                         f"t_end = {cfg['t_end']}")
@@ -244,7 +286,12 @@ def params_of(cfg, dtype="float32") -> Params:
     h = h_of(cfg)
     wall_a = cfg["wall.A"] or 0.01 * cfg["c0"] ** 2 / h
     vals = dict(c0=cfg["c0"], alpha=cfg["alpha"], beta=cfg["beta"], eps_xsph=cfg["eps_xsph"],
-                mu_water=cfg["water.mu"], gravity=cfg["gravity"], wall_A=wall_a)
+                mu_water=cfg["water.mu"], gravity=cfg["gravity"], wall_A=wall_a,
+                mu_B=cfg["sediment.mu_B"], tau_B=cfg["sediment.tau_B"],
+                mu_max=cfg["sediment.mu_max"], mu_0=cfg["sediment.mu_0"],
+                cross_K=cfg["sediment.cross_K"], cross_m=cfg["sediment.cross_m"],
+                hb_K=cfg["sediment.K"], hb_n=cfg["sediment.n"], hb_m=cfg["sediment.m_reg"],
+                gate_speed=cfg["gate.speed"] or 0.0)
     return Params(**{k: jnp.asarray(v, dtype) for k, v in vals.items()})
 
 
@@ -274,15 +321,32 @@ def _walls(cfg):
     return np.stack([gx, gy], 1), normal
 
 
-def _blocks(cfg):
+def _gate(cfg):
+    """Two columns of gate particles at gate.x + dp/2 and + 3dp/2, from gate.bottom + dp/2 up to
+    gate.height, normal -x (the fluid held behind it); the repulsion of a gate is two-sided."""
     dp = cfg["dp"]
-    pos, rho0 = [], []
+    ys = np.arange(cfg["gate.bottom"] + 0.5 * dp, cfg["gate.height"] + 1e-9, dp)
+    xs = cfg["gate.x"] + dp * np.array([0.5, 1.5])
+    gx, gy = np.meshgrid(xs, ys)
+    pos = np.stack([gx.ravel(), gy.ravel()], 1)
+    return pos, np.tile([-1.0, 0.0], (len(pos), 1))
+
+
+def _block_grids(cfg):
+    """Particle centres of each block on its own dp lattice, (n_b, 2) each."""
+    dp = cfg["dp"]
+    grids = []
     for b in cfg["blocks"]:
         nx, ny = int(round(b["width"] / dp)), int(round(b["height"] / dp))
         gx, gy = np.meshgrid(b["x"] + dp * (np.arange(nx) + 0.5), b["y"] + dp * (np.arange(ny) + 0.5))
-        pos.append(np.stack([gx.ravel(), gy.ravel()], 1))
-        rho0.append(np.full(nx * ny, cfg[f"{b['phase']}.rho0"]))
-    return np.concatenate(pos), np.concatenate(rho0)
+        grids.append(np.stack([gx.ravel(), gy.ravel()], 1))
+    return grids
+
+
+def _blocks(cfg):
+    grids = _block_grids(cfg)
+    rho0 = [np.full(len(g), cfg[f"{b['phase']}.rho0"]) for b, g in zip(cfg["blocks"], grids)]
+    return np.concatenate(grids), np.concatenate(rho0)
 
 
 def _hydrostatic_pressure(cfg, pos):
@@ -301,20 +365,33 @@ def build(cfg):
     dp, h = cfg["dp"], h_of(cfg)
     fpos, frho0 = _blocks(cfg)
     wpos, wnormal = _walls(cfg)
+    wphase = np.full(len(wpos), Phase.WALL)
+    if cfg["gate"]:
+        gpos, gnormal = _gate(cfg)
+        wpos, wnormal = np.concatenate([wpos, gpos]), np.concatenate([wnormal, gnormal])
+        wphase = np.concatenate([wphase, np.full(len(gpos), Phase.GATE)])
     nf, nw = len(fpos), len(wpos)
     rho_f = eos.density(_hydrostatic_pressure(cfg, fpos), frho0, cfg["c0"])
     rho0 = np.concatenate([frho0, np.full(nw, cfg["water.rho0"])])
-    phase = np.concatenate([np.full(nf, Phase.WATER), np.full(nw, Phase.WALL)]).astype(np.int8)
+    fphase = np.concatenate([np.full(len(b_), Phase[b["phase"].upper()]) for b, b_ in
+                             zip(cfg["blocks"], _block_grids(cfg))])
+    phase = np.concatenate([fphase, wphase]).astype(np.int8)
     particles = Particles(
         position=np.concatenate([fpos, wpos]), velocity=np.zeros((nf + nw, 2)),
         density=np.concatenate([rho_f, rho0[nf:]]), mass=rho0 * dp * dp, rho0=rho0,
         phase=phase, normal=np.concatenate([np.zeros((nf, 2)), wnormal]))
 
-    mu_max = cfg["water.mu"]
+    rho_over_mu = [cfg["water.rho0"] / cfg["water.mu"] if cfg["water.mu"] > 0 else math.inf]
+    if cfg["has_sediment"]:
+        mu_top = cfg["sediment.mu_B"] if cfg["sediment.law"] == "newtonian" else cfg["sediment.mu_max"]
+        rho_over_mu.append(cfg["sediment.rho0"] / mu_top)
     dt_max = integrate.step_bound(
         h, max_accel=cfg["gravity"] or 1.0, max_c=cfg["c0"], max_m=0.0,
-        min_rho_over_mu=(cfg["water.rho0"] / mu_max) if mu_max > 0 else math.inf,
-        alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
+        min_rho_over_mu=min(rho_over_mu), alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
+    if dt_max < MIN_DT:
+        raise CaseError(f"sediment.mu_max = {cfg['sediment.mu_max']}: the viscous limit "
+                        f"0.125 h^2 rho / mu_max gives dt = {dt_max:.2g} s < {MIN_DT:g} s; "
+                        f"lower mu_max or raise dp")
     steps = max(1, math.ceil(cfg["output_interval"] / dt_max - 1e-9))
     margin = SUPPORT_MARGIN * h
     L, H = cfg["tank.length"], cfg["tank.height"]
@@ -323,9 +400,11 @@ def build(cfg):
         steps_per_frame=steps, n_frames=math.ceil(cfg["t_end"] / cfg["output_interval"] - 1e-9),
         continuity=cfg["physics.continuity"], pressure=cfg["physics.pressure"],
         artificial_viscosity=cfg["physics.artificial_viscosity"],
-        laminar_viscosity=cfg["physics.laminar_viscosity"] and cfg["water.mu"] > 0,
+        laminar_viscosity=cfg["physics.laminar_viscosity"] and (cfg["water.mu"] > 0 or cfg["has_sediment"]),
         xsph=cfg["physics.xsph"] and cfg["eps_xsph"] > 0,
         wall_pressure=cfg["wall.mirror_pressure"],
+        sediment_law=cfg["sediment.law"] if cfg["has_sediment"] else None,
+        gate=cfg["gate"],
         skin=cfg["neighbors.skin_over_dp"] * dp,
         capacity_multiplier=cfg["neighbors.capacity_multiplier"],
         origin=(-margin, -margin), box=(L + 2 * margin, H + 2 * margin),
@@ -333,4 +412,5 @@ def build(cfg):
     return scene, particles, params_of(cfg, cfg["precision"])
 
 
+MIN_DT = 1e-7  # s: below this an explicit run is refused (a too-high viscosity cap)
 SUPPORT_MARGIN = 2.0  # neighbour-search box = tank + one kernel support (2h) on every side

@@ -83,6 +83,10 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
     plot.snapshots(run, times, out)
     plot.energy(run, out)
     figures = {}
+    if cfg["observe.stations"] and len(run["time"]) > 1:
+        figures["sediment_smooth_vs_naive_max_m"] = plot.sediment(
+            run, cfg["observe.stations"], cfg["observe.profile_times"], out, h=case.h_of(cfg))
+        plot.vectors(run, times[min(1, len(times) - 1)], out)
     if cfg["plot.martin_moyce"] and len(run["time"]) > 1:
         _, err = plot.martin_moyce(run, out, g=cfg["gravity"])
         figures = dict(martin_moyce_front_error=err["front"],

@@ -4,6 +4,7 @@ Each takes fluid positions `pos` (Nf, 2) and returns a scalar or a small array.
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 
@@ -30,3 +31,54 @@ def relative_rms(exact, simulated):
     """eq. 26: sqrt(mean(((A_exact - A_sph) / A_exact)^2))."""
     exact = jnp.asarray(exact)
     return jnp.sqrt(jnp.mean(((exact - simulated) / exact) ** 2))
+
+
+# --------------------------------------------------------------------------- two-phase
+# Smooth column integrals. With w1 a normalised 1D bump of half-width b (biweight,
+# w1(s) = 15/(16 b) (1 - (s/b)^2)^2 for |s| < b), the column thickness of a set S of particles at
+# station x0 is  H_S(x0) = sum_{i in S} V_i w1(x_i - x0),  V_i = m_i / rho_i (area per particle):
+# the integral over y of S's area fraction, smoothed over +-b in x. It is differentiable in every
+# particle position (jax.grad gives a meaningful answer) and equals the surface height of a layer
+# that rests on the floor without voids. b = 2h by default.
+
+def _w1(s, b):
+    u = jnp.clip(1.0 - (s / b) ** 2, 0.0, None)
+    return 15.0 / (16.0 * b) * u * u
+
+
+def column_thickness(pos, volume, mask, x0, b):
+    """H_S(x0) for the particles where mask is True; x0 scalar or (S,) stations, m."""
+    x0 = jnp.atleast_1d(jnp.asarray(x0, pos.dtype))
+    w = _w1(pos[None, :, 0] - x0[:, None], b)
+    return jnp.sum(jnp.where(mask[None, :], volume[None, :] * w, 0.0), axis=1)
+
+
+def sediment_height(pos, volume, sediment, x0, b):
+    """Sediment surface height at stations x0, m (smooth definition above)."""
+    return column_thickness(pos, volume, sediment, x0, b)
+
+
+def free_surface_height(pos, volume, fluid, x0, b):
+    """Free-surface height (water over sediment) at stations x0, m: the thickness of all fluid."""
+    return column_thickness(pos, volume, fluid, x0, b)
+
+
+def naive_sediment_height(pos, sediment, x0, dp: float):
+    """Highest sediment particle within dp of x0, + dp/2 (the non-smooth reference), m."""
+    x0 = jnp.atleast_1d(jnp.asarray(x0, pos.dtype))
+    near = (jnp.abs(pos[None, :, 0] - x0[:, None]) < dp) & sediment[None, :]
+    return jnp.max(jnp.where(near, pos[None, :, 1], -jnp.inf), axis=1) + 0.5 * dp
+
+
+def smooth_front(pos, mask, dp: float):
+    """Water front, m: a soft maximum of x over the masked particles, (1/k) log sum exp(k x),
+    k = 1/dp (within ~dp log(n) of the true max; differentiable), + dp/2."""
+    k = 1.0 / dp
+    x = jnp.where(mask, pos[:, 0], -jnp.inf)
+    return jax.nn.logsumexp(k * x) / k + 0.5 * dp
+
+
+def kinetic_energy_by_phase(vel, mass, phase, codes):
+    """eq. 27 per phase code in `codes`, J/m, (len(codes),)."""
+    e = 0.5 * mass * jnp.sum(vel * vel, axis=-1)
+    return jnp.stack([jnp.sum(jnp.where(phase == c, e, 0.0)) for c in codes])

@@ -109,3 +109,71 @@ def energy(run, out_dir):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _sediment_arrays(run):
+    nf = int(run["attrs"]["n_fluid"])
+    phase = run["phase"][:nf]
+    vol = run["mass"][:nf][None, :] / run["density"][:, :nf]
+    return nf, phase == Phase.SEDIMENT, vol
+
+
+def sediment(run, stations, profile_times, out_dir, *, h: float):
+    """Sediment height at stations vs time (smooth and naive), and surface profiles at times.
+    Returns the largest |smooth - naive| over every station and frame, m."""
+    import jax.numpy as jnp
+
+    nf, sed, vol = _sediment_arrays(run)
+    dp = float(run["attrs"]["dp"])
+    pos = run["position"][:, :nf]
+    b = 2.0 * h
+    st = np.asarray(stations, float)
+    smooth = np.array([np.asarray(observe.sediment_height(jnp.asarray(p), jnp.asarray(v), jnp.asarray(sed), st, b))
+                       for p, v in zip(pos, vol)])
+    naive = np.array([np.asarray(observe.naive_sediment_height(jnp.asarray(p), jnp.asarray(sed), st, dp))
+                      for p in pos])
+    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
+    for k, x0 in enumerate(st):
+        line, = ax.plot(run["time"], smooth[:, k], label=f"x = {x0:g} m (smooth)")
+        ax.plot(run["time"], naive[:, k], ":", c=line.get_color(), label=f"x = {x0:g} m (highest particle)")
+    ax.set(xlabel="t (s)", ylabel="sediment height (m)", title="sediment height at stations")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(Path(out_dir) / "sediment_stations.png", dpi=120)
+    plt.close(fig)
+
+    xs = np.linspace(pos[0, :, 0].min(), pos[0, :, 0].max(), 200)
+    fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
+    for t in [0.0, *profile_times]:
+        k = _frame_at(run, t)
+        prof = observe.sediment_height(jnp.asarray(pos[k]), jnp.asarray(vol[k]), jnp.asarray(sed), xs, b)
+        fs = observe.free_surface_height(jnp.asarray(pos[k]), jnp.asarray(vol[k]),
+                                         jnp.ones(nf, bool), xs, b)
+        line, = ax.plot(xs, prof, label=f"sediment, t = {run['time'][k]:.2f} s")
+        ax.plot(xs, fs, "--", c=line.get_color(), lw=0.8, label=f"free surface, t = {run['time'][k]:.2f} s")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="surface profiles (smooth column integrals)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.savefig(Path(out_dir) / "sediment_profiles.png", dpi=120)
+    plt.close(fig)
+    ok = np.isfinite(naive)
+    return float(np.max(np.abs(smooth - naive)[ok])) if ok.any() else float("nan")
+
+
+def vectors(run, t, out_dir):
+    """Velocity vectors over the pressure field at time t."""
+    k = _frame_at(run, t)
+    nf = int(run["attrs"]["n_fluid"])
+    pos, vel, p = run["position"][k], run["velocity"][k], run["pressure"][k]
+    fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
+    sc = ax.scatter(pos[:nf, 0], pos[:nf, 1], c=p[:nf], s=4, cmap="coolwarm", lw=0)
+    ax.scatter(pos[nf:, 0], pos[nf:, 1], c="0.3", s=2, lw=0)
+    step = max(1, nf // 1500)
+    ax.quiver(pos[:nf:step, 0], pos[:nf:step, 1], vel[:nf:step, 0], vel[:nf:step, 1], width=0.0015)
+    fig.colorbar(sc, ax=ax, label="pressure (Pa)")
+    ax.set(aspect="equal", xlabel="x (m)", ylabel="y (m)",
+           title=f"velocity and pressure, t = {run['time'][k]:.3f} s")
+    path = Path(out_dir) / f"vectors_t{run['time'][k]:.3f}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -25,6 +25,8 @@ class Scene:
     laminar_viscosity: bool = True
     xsph: bool = True
     wall_pressure: bool = True   # boundary rows support the pressure gradient (boundaries.py)
+    sediment_law: str | None = None  # rheology of the sediment phase; None: no sediment traced
+    gate: bool = False           # a gate of boundary particles lifted at params.gate_speed
     skin: float = 0.0            # Verlet skin, m
     capacity_multiplier: float = 1.25
     origin: tuple = (0.0, 0.0)   # lower-left corner of the neighbour-search box, m

@@ -52,6 +52,11 @@ class Params:
     mu_water  dynamic viscosity of water, Pa s (laminar term, eq. 10)
     gravity   magnitude of gravity (acts along -y), m/s^2
     wall_A    Monaghan-Kos repulsion strength A (eq. 18), m/s^2
+    mu_B, tau_B, mu_max   sediment Bingham viscosity Pa s, yield stress Pa, viscosity cap Pa s
+    mu_0, cross_K, cross_m   Cross law (eq. 25): zero-shear viscosity Pa s, K s, exponent m
+    hb_K, hb_n, hb_m      Herschel-Bulkley-Papanastasiou: consistency Pa s^n, index n, m_reg s
+    gate_speed            upward speed of the gate, m/s
+    (a field the scene does not use is carried but never read: it costs nothing)
     """
 
     c0: jax.Array
@@ -61,6 +66,16 @@ class Params:
     mu_water: jax.Array
     gravity: jax.Array
     wall_A: jax.Array
+    mu_B: jax.Array
+    tau_B: jax.Array
+    mu_max: jax.Array
+    mu_0: jax.Array
+    cross_K: jax.Array
+    cross_m: jax.Array
+    hb_K: jax.Array
+    hb_n: jax.Array
+    hb_m: jax.Array
+    gate_speed: jax.Array
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)

@@ -1,18 +1,18 @@
 """`make_step(scene, particles)` -> pure `step(state, params, nbrs) -> (state, nbrs, diag)`.
 
 This is the only place where the terms of PHYSICS.md are assembled; the scene's flags decide
-which are traced. Rates are computed for the fluid rows; boundary rows follow their prescribed
-motion (walls fixed).
+which are traced (a single-phase scene traces no rheology, no gate). Rates are computed for the
+fluid rows; boundary rows follow their prescribed motion (walls fixed, the gate lifted).
 """
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import boundaries, integrate, pairs as pairs_mod
 from .neighbors import NeighborSearch
-from .physics import Fields, continuity, eos, pressure, viscosity, xsph
-from .state import State
+from .physics import Fields, continuity, eos, pressure, rheology, viscosity, xsph
+from .state import Phase, State
 
 CONTINUITY = {"eq12": continuity.single_phase, "eq13": continuity.two_phase}
 PRESSURE = {"eq6": pressure.single_phase, "eq7": pressure.two_phase}
@@ -23,6 +23,23 @@ def neighbor_search(scene) -> NeighborSearch:
                           skin=scene.skin, capacity_multiplier=scene.capacity_multiplier)
 
 
+def make_boundary_motion(scene, particles):
+    """(t, params) -> (position, velocity) of the boundary rows: walls fixed, the gate moved
+    upward at params.gate_speed from t = 0 (PHYSICS.md "Gate")."""
+    nf = scene.n_fluid
+    dtype = jnp.dtype(scene.precision)
+    pos0 = jnp.asarray(particles.position[nf:], dtype)
+    vel0 = jnp.asarray(particles.velocity[nf:], dtype)
+    if not scene.gate:
+        return lambda t, params: (pos0, vel0)
+    up = jnp.asarray(np.stack([np.zeros(len(pos0)), particles.phase[nf:] == Phase.GATE], 1), dtype)
+
+    def motion(t, params):
+        return pos0 + up * (params.gate_speed * t), vel0 + up * params.gate_speed
+
+    return motion
+
+
 def make_rates(scene, particles):
     """rates(y, t, params, idx) for y = (position, velocity, density) of the fluid rows."""
     nf, h, dp = scene.n_fluid, scene.h, scene.dp
@@ -30,14 +47,16 @@ def make_rates(scene, particles):
     mass = jnp.asarray(particles.mass, dtype)
     rho0 = jnp.asarray(particles.rho0, dtype)
     normal = jnp.asarray(particles.normal, dtype)
-    wall_pos = jnp.asarray(particles.position[nf:], dtype)
-    wall_vel = jnp.asarray(particles.velocity[nf:], dtype)
+    two_sided = jnp.asarray(particles.phase == Phase.GATE) if scene.gate else None
+    sediment = jnp.asarray(particles.phase[:nf] == Phase.SEDIMENT)
+    boundary_motion = make_boundary_motion(scene, particles)
     wall_rho = rho0[nf:]
     cont = CONTINUITY[scene.continuity]
     press = PRESSURE[scene.pressure]
 
     def rates(y, t, params, idx):
         pos_f, vel_f, rho_f = y
+        wall_pos, wall_vel = boundary_motion(t, params)
         pos = jnp.concatenate([pos_f, wall_pos])
         vel = jnp.concatenate([vel_f, wall_vel])
         rho = jnp.concatenate([rho_f, wall_rho])
@@ -48,21 +67,26 @@ def make_rates(scene, particles):
                                               gravity=params.gravity)
             p = jnp.concatenate([p[:nf], p_wall])
             rho = jnp.concatenate([rho_f, eos.density(p_wall, wall_rho, params.c0)])
-        mu = jnp.full_like(rho, params.mu_water) if scene.laminar_viscosity else None
-        f = Fields(rho=rho, p=p,
-                   c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=mu)
+        f = Fields(rho=rho, p=p, c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=None)
+        if scene.laminar_viscosity:
+            mu_f = jnp.full_like(rho_f, params.mu_water)
+            if scene.sediment_law is not None:
+                gdot = rheology.shear_rate(rheology.velocity_gradient(pr, f, nf))
+                mu_s = rheology.effective_viscosity(scene.sediment_law, gdot, params)
+                mu_f = jnp.where(sediment, mu_s, mu_f)
+            f = Fields(rho=rho, p=p, c=f.c, mass=mass,
+                       mu=jnp.concatenate([mu_f, jnp.full_like(wall_rho, params.mu_water)]))
 
         drho = cont(pr, f, nf)
-        if scene.wall_pressure:
-            drho = drho + boundaries.wall_continuity(pr, f)
         m = viscosity.m_ij(pr, h)
         pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
         acc = press(pr, f, pi, nf)
         if scene.laminar_viscosity:
             acc = acc + viscosity.laminar(pr, f, nf, h)
-        acc = acc + boundaries.repulsion(pr, normal, params, dp)
+        acc = acc + boundaries.repulsion(pr, normal, params, dp, two_sided=two_sided)
         if scene.wall_pressure:
             acc = acc + boundaries.wall_support(pr, f, nf)
+            drho = drho + boundaries.wall_continuity(pr, f)
         acc = acc.at[:, 1].add(-params.gravity)
         drdt = vel_f + xsph.correction(pr, f, params, nf) if scene.xsph else vel_f
 
@@ -70,7 +94,7 @@ def make_rates(scene, particles):
             max_accel=jnp.max(jnp.linalg.norm(acc, axis=-1)),
             max_c=jnp.max(f.c[:nf]),
             max_m=jnp.max(jnp.abs(m), initial=0.0),
-            min_rho_over_mu=jnp.min(rho_f / mu[:nf]) if mu is not None else jnp.inf,
+            min_rho_over_mu=jnp.min(rho_f / f.mu[:nf]) if f.mu is not None else jnp.inf,
         )
         return (drdt, acc, drho), aux
 
@@ -85,6 +109,7 @@ def make_step(scene, particles):
     """
     nf, dt = scene.n_fluid, scene.dt
     rates = make_rates(scene, particles)
+    boundary_motion = make_boundary_motion(scene, particles)
     search = neighbor_search(scene)
     rho0_f = jnp.asarray(particles.rho0[:nf], jnp.dtype(scene.precision))
 
@@ -94,12 +119,14 @@ def make_step(scene, particles):
         y, aux = integrate.predictor_corrector(
             lambda yy, t: rates(yy, t, params, nbrs.idx), y, state.time, dt)
         pos_f, vel_f, rho_f = y
-        new = state.replace(
-            position=state.position.at[:nf].set(pos_f),
-            velocity=state.velocity.at[:nf].set(vel_f),
-            density=state.density.at[:nf].set(rho_f),
-            time=state.time + dt,
-        )
+        t_new = state.time + dt
+        if scene.gate:
+            wall_pos, wall_vel = boundary_motion(t_new, params)
+            pos, vel = jnp.concatenate([pos_f, wall_pos]), jnp.concatenate([vel_f, wall_vel])
+        else:
+            pos, vel = state.position.at[:nf].set(pos_f), state.velocity.at[:nf].set(vel_f)
+        new = state.replace(position=pos, velocity=vel,
+                            density=state.density.at[:nf].set(rho_f), time=t_new)
         dt_bound = integrate.step_bound(scene.h, alpha=params.alpha, beta=params.beta,
                                         cfl=scene.cfl, **aux)
         speed = jnp.linalg.norm(vel_f, axis=-1)
