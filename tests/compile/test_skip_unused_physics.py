@@ -1,0 +1,45 @@
+"""Physics a scene does not use is not traced: the single-phase dam-break step has no rheology,
+no two-phase forms and no gate, and its program is smaller than the lab-case step's."""
+import collections
+
+import jax
+
+from sphjax import case, rollout
+from sphjax.step import make_step, neighbor_search
+
+
+def _jaxpr(name, *overrides):
+    cfg = case.load(f"cases/{name}.toml", ["dp=0.05", *overrides])
+    scene, particles, params = case.build(cfg)
+    state = rollout.initial_state(scene, particles)
+    nbrs = neighbor_search(scene).allocate(state.position)
+    step = make_step(scene, particles)
+    jaxpr = jax.make_jaxpr(lambda s, p: step(s, p, nbrs)[0])(state, params)
+    prims = collections.Counter()
+
+    def walk(jp):
+        for eqn in jp.eqns:
+            prims[eqn.primitive.name] += 1
+            for sub in jax.core.jaxprs_in_params(eqn.params):
+                walk(sub)
+
+    walk(jaxpr.jaxpr)
+    return prims
+
+
+def test_single_phase_step_traces_no_two_phase_physics():
+    dam = _jaxpr("dam_break")
+    lab = _jaxpr("lab_gate")
+    # the velocity gradient of the rheology is an einsum (dot_general): only the lab has it
+    assert dam["dot_general"] < lab["dot_general"]
+    assert sum(dam.values()) < 0.9 * sum(lab.values()), (sum(dam.values()), sum(lab.values()))
+    # the unused parameters of the dam break (mu_B, tau_B, gate_speed, ...) are never read:
+    # changing them leaves the program identical
+    assert _jaxpr("dam_break", "sediment.mu_B=5.0", "sediment.tau_B=1.0") == dam
+
+
+def test_switching_a_term_off_removes_it():
+    full = _jaxpr("dam_break")
+    bare = _jaxpr("dam_break", "physics.xsph=false", "physics.laminar_viscosity=false",
+                  "physics.artificial_viscosity=false")
+    assert sum(bare.values()) < sum(full.values())
