@@ -73,6 +73,7 @@ SCHEMA = {
     "observe.profile_times": ("list", [], NONNEG),
     "plot.times": ("list", [], NONNEG),
     "plot.martin_moyce": ("bool", False, None),
+    "plot.data": ("str", "", ("", "rondon_loose", "birnbaum")),
 }
 OPTIONAL_TABLES = ("gate",)  # their required keys are required only when the table is given
 BLOCK_SCHEMA = {

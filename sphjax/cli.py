@@ -87,6 +87,8 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
         figures["sediment_smooth_vs_naive_max_m"] = plot.sediment(
             run, cfg["observe.stations"], cfg["observe.profile_times"], out, h=case.h_of(cfg))
         plot.vectors(run, times[min(1, len(times) - 1)], out)
+    if cfg["plot.data"] and len(run["time"]) > 1:
+        figures["data_front_error"] = plot.front_vs_data(run, cfg["plot.data"], out)
     if cfg["plot.martin_moyce"] and len(run["time"]) > 1:
         _, err = plot.martin_moyce(run, out, g=cfg["gravity"])
         figures = dict(martin_moyce_front_error=err["front"],

@@ -52,3 +52,42 @@ def martin_moyce_errors(t, front_x, height, *, a: float, g: float) -> dict:
     return dict(front=rms(Z[kf], zf), n_front=int(kf.sum()),
                 height=rms(H[kh], hh), n_height=int(kh.sum()),
                 front_best_shift_T=float(shifts[best]), front_shifted=float(shifted[best]))
+
+
+RONDON = "rondon_2011_submerged_collapse"
+BIRNBAUM = "birnbaum_2021_suspension_dambreak"
+RONDON_LOOSE_PROFILES = {0.66: "rondon2011_loose_profile_t0.66s.csv",
+                         1.32: "rondon2011_loose_profile_t1.32s.csv",
+                         2.0: "rondon2011_loose_profile_t2s.csv",
+                         4.0: "rondon2011_loose_profile_t4s.csv"}
+
+
+def rondon_loose_front() -> tuple[np.ndarray, np.ndarray]:
+    """Rondon et al. (2011), loose column: (t s, front x m from the back wall); the file's cm
+    are converted to m."""
+    d = _csv(RONDON, "rondon2011_loose_front.csv")
+    return d[:, 0], d[:, 1] / 100.0
+
+
+def rondon_loose_profiles() -> dict:
+    """{t s: (x m, y m)} granular surface profiles of the loose column."""
+    return {t: tuple(_csv(RONDON, name).T) for t, name in RONDON_LOOSE_PROFILES.items()}
+
+
+def birnbaum_front(example: str = "MVI_4776", lock_length: float = 0.2):
+    """Birnbaum et al. (2021) consistometer: (t s, front x m from the back wall); the file's
+    X_pos is measured from the gate, so the lock length L = 0.2 m is added (as the authors'
+    EnKF script does)."""
+    d = _csv(BIRNBAUM, f"birnbaum_{example}_front_position.csv")
+    return d[:, 0], d[:, 1] + lock_length
+
+
+def front_error(t_obs, x_obs, t_sim, x_sim) -> dict:
+    """eq. 26 of a simulated front against observed points up to the end of the simulation."""
+    keep = (t_obs <= t_sim[-1] + 1e-9) & (t_obs >= t_sim[0])
+    xs = np.interp(t_obs[keep], t_sim, x_sim)
+    return dict(error=float(np.sqrt(np.mean(((x_obs[keep] - xs) / x_obs[keep]) ** 2))),
+                n=int(keep.sum()))
+
+
+DATASETS = {"rondon_loose": rondon_loose_front, "birnbaum": birnbaum_front}

@@ -177,3 +177,22 @@ def vectors(run, t, out_dir):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def front_vs_data(run, dataset: str, out_dir) -> float:
+    """Sediment front against a data set of `data.DATASETS`, with the eq. 26 error."""
+    nf, sed, _ = _sediment_arrays(run)
+    dp = float(run["attrs"]["dp"])
+    x = np.array([p[sed, 0].max() + 0.5 * dp for p in run["position"][:, :nf]])
+    t_obs, x_obs = data.DATASETS[dataset]()
+    err = data.front_error(t_obs, x_obs, run["time"], x)
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    ax.plot(run["time"], x, label=f"sphjax (eq. 26 error {100 * err['error']:.1f} % over {err['n']} points)")
+    ax.plot(t_obs, x_obs, "k.", ms=3, label=dataset)
+    ax.set(xlabel="t (s)", ylabel="front x (m)", xlim=(0, run["time"][-1] * 1.05),
+           title=f"front vs {dataset}")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(Path(out_dir) / f"front_vs_{dataset}.png", dpi=120)
+    plt.close(fig)
+    return err["error"]
