@@ -42,6 +42,17 @@ def wall_continuity(pairs, f):
     return jnp.sum(f.mass[pairs.j] * jnp.sum(pairs.v * pairs.gradw_wall, axis=-1), axis=1)
 
 
+def wall_friction(pairs, f, n_fluid: int, h: float):
+    """No-slip walls: eq. 10 over the boundary neighbours, which move at the wall (gate) velocity
+    and take the fluid particle's own viscosity (mu_b = mu_i). Acceleration, m/s^2, (Nf, 2).
+    Without it the walls are free-slip, and a viscous slump slides over the floor as a plug
+    (measured: the Birnbaum suspension reached the far wall in 0.6 s instead of creeping)."""
+    from .physics import viscosity
+
+    mu_i = jnp.broadcast_to(f.mu[:n_fluid, None], pairs.j.shape)
+    return viscosity.laminar(pairs, f, n_fluid, h, gradw=pairs.gradw_wall, mu_j=mu_i)
+
+
 def wall_support(pairs, f, n_fluid: int):
     """Pressure gradient from the boundary particles, m/s^2, (Nf, 2) (sphjax's addition).
 

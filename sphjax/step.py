@@ -86,6 +86,8 @@ def make_rates(scene, particles):
         acc = acc + boundaries.repulsion(pr, normal, params, dp, two_sided=two_sided)
         if scene.wall_pressure:
             acc = acc + boundaries.wall_support(pr, f, nf)
+            if scene.laminar_viscosity:
+                acc = acc + boundaries.wall_friction(pr, f, nf, h)
             drho = drho + boundaries.wall_continuity(pr, f)
         acc = acc.at[:, 1].add(-params.gravity)
         drdt = vel_f + xsph.correction(pr, f, params, nf) if scene.xsph else vel_f

@@ -24,13 +24,15 @@ def artificial(pairs, f, params, m, n_fluid: int):
     return jnp.where(m < 0.0, pi, 0.0)
 
 
-def laminar(pairs, f, n_fluid: int, h: float):
+def laminar(pairs, f, n_fluid: int, h: float, *, gradw=None, mu_j=None):
     """eq. 10: sum_j 4 m_j (mu_i + mu_j) (r_ij . grad_i W_ij) / ((rho_i + rho_j)^2 (|r_ij|^2 + 0.01 h^2)) v_ij.
 
-    Acceleration, m/s^2, (Nf, 2).
+    Acceleration, m/s^2, (Nf, 2). gradw: the pair gradients to sum over (default the fluid
+    pairs'); mu_j: (Nf, K) neighbour viscosities (default mu of the neighbour).
     """
-    rg = jnp.sum(pairs.r * pairs.gradw, axis=-1)
-    mu = f.mu[:n_fluid, None] + f.mu[pairs.j]
+    gradw = pairs.gradw if gradw is None else gradw
+    rg = jnp.sum(pairs.r * gradw, axis=-1)
+    mu = f.mu[:n_fluid, None] + (f.mu[pairs.j] if mu_j is None else mu_j)
     rho = f.rho[:n_fluid, None] + f.rho[pairs.j]
     coef = 4.0 * f.mass[pairs.j] * mu * rg / (rho * rho * (pairs.r2 + ETA2 * h * h))
     return jnp.sum(coef[..., None] * pairs.v, axis=1)

@@ -3,6 +3,7 @@ no two-phase forms and no gate, and its program is smaller than the lab-case ste
 import collections
 
 import jax
+import jax.extend  # noqa: F401
 
 from sphjax import case, rollout
 from sphjax.step import make_step, neighbor_search
@@ -20,7 +21,7 @@ def _jaxpr(name, *overrides):
     def walk(jp):
         for eqn in jp.eqns:
             prims[eqn.primitive.name] += 1
-            for sub in jax.core.jaxprs_in_params(eqn.params):
+            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
                 walk(sub)
 
     walk(jaxpr.jaxpr)
