@@ -98,6 +98,53 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
     return figures
 
 
+def _ensemble(args) -> int:
+    from . import case, ensemble
+
+    varies = [ensemble.parse_vary(v) for v in args.vary]
+    if not varies:
+        raise CaseError("--vary: give at least one, e.g. --vary gate.speed=0.2:1.2:8")
+    cfgs, keys, grid = ensemble.members(args.case, args.set, varies)
+    out = Path(args.out or f"runs/{cfgs[0]['name']}_ensemble")
+    out.mkdir(parents=True, exist_ok=True)
+    run_ensemble(cfgs, keys, grid, out, progress=not args.quiet)
+    return 0
+
+
+def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
+    """Run validated member configs as one batch into `out` (ensemble.h5, summary PNGs/JSON)."""
+    import jax
+
+    if cfgs[0]["precision"] == "float64":
+        jax.config.update("jax_enable_x64", True)
+    from . import ensemble, io, plot
+
+    scene, particles, params = ensemble.batch(cfgs)
+    print(f"{len(cfgs)} members of {cfgs[0]['name']} ({', '.join(keys)}), {scene.n_fluid} fluid "
+          f"particles each, {jax.device_count()} device(s)", file=sys.stderr)
+    writer = io.EnsembleWriter(out / "ensemble.h5", scene, particles, cfgs[0], keys, grid,
+                               [c["c0"] for c in cfgs], __version__)
+    try:
+        summary = ensemble.simulate_ensemble(scene, particles, params, progress=progress,
+                                             on_frame=lambda k, s: writer.write(s))
+    except Exception as e:
+        writer.close(status=str(e))
+        raise
+    writer.close()
+    summary.pop("final_states")
+    cfg = cfgs[0]
+    stations = cfg["observe.stations"]
+    if stations:
+        times = cfg["observe.profile_times"] or [cfg["t_end"]]
+        summary.update(plot.ensemble_summary(out / "ensemble.h5", stations, times, out,
+                                             h=cfg["h_over_dp"] * cfg["dp"]))
+    summary.update(keys=keys, values=grid.tolist())
+    (out / "ensemble.json").write_text(json.dumps(summary, indent=2))
+    print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
+          f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s)", file=sys.stderr)
+    return summary
+
+
 def _plot(args) -> int:
     out = Path(args.dir)
     if not (out / "run.h5").is_file():
@@ -119,6 +166,14 @@ def main(argv=None) -> int:
                    help="override a case key (dotted TOML path), e.g. --set dp=0.04")
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.set_defaults(func=_run)
+    e = sub.add_parser("ensemble", help="run a batch of Params in one vmapped, sharded rollout")
+    e.add_argument("case", nargs="?", default=None, help="case file (.toml)")
+    e.add_argument("--vary", action="append", default=[], metavar="KEY=SPEC",
+                   help="a:b:n (linear), log:a:b:n, or v1,v2,...; several give their product")
+    e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    e.add_argument("--out", help="output directory (default runs/<name>_ensemble)")
+    e.add_argument("--quiet", action="store_true")
+    e.set_defaults(func=_ensemble)
     q = sub.add_parser("plot", help="write the pictures of a run directory")
     q.add_argument("dir")
     q.add_argument("--times", type=float, nargs="*", help="snapshot times, s")

@@ -103,3 +103,46 @@ def read_run(path) -> dict:
         out = {k: f[k][()] for k in f.keys()}
         out["attrs"] = dict(f.attrs)
     return out
+
+
+class EnsembleWriter:
+    """`ensemble.h5`: the run layout with a leading member axis B on every per-frame dataset:
+    /time (F,), /position (B, F, N, 2), /velocity (B, F, N, 2), /density (B, F, N),
+    /pressure (B, F, N); /phase (N,), /mass (N,); /ensemble/values (B, V) of the varied keys
+    (attribute `keys`, V names). Root attributes as in run.h5. Flushed every frame."""
+
+    def __init__(self, path, scene, particles, cfg, keys, values, c0s, version: str):
+        self.f = h5py.File(path, "w")
+        n, b = scene.n_total, len(values)
+        self.rho0, self.c0s = particles.rho0, np.asarray(c0s, float)
+        self.f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
+        for name, dim in FIELDS.items():
+            shape = (b, 0, n, dim) if dim else (b, 0, n)
+            self.f.create_dataset(name, shape=shape, maxshape=(b, None) + shape[2:], dtype="f4",
+                                  chunks=(1, 1) + shape[2:])
+        self.f["phase"] = particles.phase.astype(np.int8)
+        self.f["mass"] = particles.mass
+        ens = self.f.create_group("ensemble")
+        ens["values"] = np.asarray(values, float)
+        ens.attrs["keys"] = list(keys)
+        self.f.attrs.update(case=cfg.get("_text", ""), overrides=" ".join(cfg.get("_overrides", [])),
+                            dp=scene.dp, h=scene.h, dt=scene.dt, n_fluid=scene.n_fluid,
+                            version=version, status="running")
+
+    def write(self, states):
+        rho = np.asarray(states.density, np.float64)
+        p = np.stack([np.asarray(eos.pressure(r, self.rho0, c)) for r, c in zip(rho, self.c0s)])
+        data = dict(position=np.asarray(states.position), velocity=np.asarray(states.velocity),
+                    density=rho, pressure=p)
+        k = self.f["time"].shape[0]
+        self.f["time"].resize((k + 1,))
+        self.f["time"][k] = float(np.asarray(states.time)[0])
+        for name, arr in data.items():
+            ds = self.f[name]
+            ds.resize((ds.shape[0], k + 1) + ds.shape[2:])
+            ds[:, k] = arr
+        self.f.flush()
+
+    def close(self, status="complete"):
+        self.f.attrs["status"] = status
+        self.f.close()

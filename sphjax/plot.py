@@ -196,3 +196,58 @@ def front_vs_data(run, dataset: str, out_dir) -> float:
     fig.savefig(Path(out_dir) / f"front_vs_{dataset}.png", dpi=120)
     plt.close(fig)
     return err["error"]
+
+
+def ensemble_summary(path, stations, times, out_dir, *, h: float):
+    """Sediment height at the stations vs time for every member, and the scour depth at the
+    first station and the water front at `times` against the (first) varied parameter."""
+    import h5py
+    import jax.numpy as jnp
+
+    with h5py.File(path, "r") as f:
+        t = f["time"][()]
+        nf = int(f.attrs["n_fluid"])
+        dp = float(f.attrs["dp"])
+        phase = f["phase"][:nf]
+        mass = f["mass"][:nf]
+        values = f["ensemble/values"][()]
+        keys = list(f["ensemble"].attrs["keys"])
+        pos = f["position"][:, :, :nf]
+        rho = f["density"][:, :, :nf]
+    sed = jnp.asarray(phase == Phase.SEDIMENT)
+    water = phase == Phase.WATER
+    b = 2.0 * h
+    heights = np.array([[np.asarray(observe.sediment_height(jnp.asarray(p), jnp.asarray(mass / r), sed,
+                                                             np.asarray(stations, float), b))
+                         for p, r in zip(pm, rm)] for pm, rm in zip(pos, rho)])  # (B, F, S)
+    fronts = np.array([[p[water, 0].max() + 0.5 * dp if water.any() else np.nan for p in pm]
+                       for pm in pos])
+    label = lambda v: ", ".join(f"{k} = {x:.3g}" for k, x in zip(keys, v))
+    fig, axes = plt.subplots(1, len(stations), figsize=(5 * len(stations), 4),
+                             constrained_layout=True, squeeze=False)
+    colors = plt.cm.viridis(np.linspace(0, 1, len(values)))
+    for s, ax in enumerate(axes[0]):
+        for m, v in enumerate(values):
+            ax.plot(t, heights[m, :, s], c=colors[m], label=label(v))
+        ax.set(xlabel="t (s)", ylabel="sediment height (m)", title=f"x = {stations[s]:g} m")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.savefig(Path(out_dir) / "ensemble_stations.png", dpi=120)
+    plt.close(fig)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    out = {}
+    for tt in times:
+        k = _frame_at({"time": t}, tt)
+        scour = heights[:, 0, 0] - heights[:, k, 0]
+        a1.plot(values[:, 0], scour, "o-", label=f"t = {t[k]:.2f} s")
+        a2.plot(values[:, 0], fronts[:, k], "o-", label=f"t = {t[k]:.2f} s")
+        out[f"scour_x{stations[0]:g}_t{t[k]:.2f}"] = scour.tolist()
+        out[f"front_t{t[k]:.2f}"] = fronts[:, k].tolist()
+    a1.set(xlabel=keys[0], ylabel=f"scour depth at x = {stations[0]:g} m (m)", title="scour")
+    a2.set(xlabel=keys[0], ylabel="water front (m)", title="front")
+    for ax in (a1, a2):
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.savefig(Path(out_dir) / "ensemble_summary.png", dpi=120)
+    plt.close(fig)
+    return out

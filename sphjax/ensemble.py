@@ -1,0 +1,156 @@
+"""Batched ensembles: many `Params` in one compiled, vmapped rollout, laid out over every
+available device with jax.sharding (a 1-D `Mesh` over the ensemble axis).
+
+Only `Params` fields can vary: a key that changes the compiled scene (dp, c0 through the time
+step, a viscosity cap through the viscous limit, ...) is refused with a message. Multi-host:
+call `jax.distributed.initialize()` before `simulate_ensemble` (README); the mesh then spans
+every process's devices.
+"""
+from __future__ import annotations
+
+import itertools
+import sys
+import time as _time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from . import case, neighbors
+from .case import CaseError
+from .rollout import MAX_REALLOCATIONS, Unstable, describe_bad, initial_state, scan_steps
+from .step import make_step, neighbor_search
+
+# case key -> Params field
+PARAM_KEYS = {"alpha": "alpha", "beta": "beta", "eps_xsph": "eps_xsph", "water.mu": "mu_water",
+              "gravity": "gravity", "wall.A": "wall_A", "sediment.mu_B": "mu_B",
+              "sediment.tau_B": "tau_B", "sediment.mu_max": "mu_max", "sediment.mu_0": "mu_0",
+              "sediment.cross_K": "cross_K", "sediment.cross_m": "cross_m", "sediment.K": "hb_K",
+              "sediment.n": "hb_n", "sediment.m_reg": "hb_m", "gate.speed": "gate_speed",
+              "c0": "c0"}
+
+
+def parse_vary(spec: str) -> tuple[str, list[float]]:
+    """KEY=a:b:n (n values, linear), KEY=log:a:b:n (log spacing), or KEY=v1,v2,... ."""
+    if "=" not in spec:
+        raise CaseError(f"--vary {spec!r}: expected KEY=a:b:n, KEY=log:a:b:n or KEY=v1,v2,...")
+    key, text = (s.strip() for s in spec.split("=", 1))
+    if key not in PARAM_KEYS:
+        raise CaseError(f"--vary {key}: not a Params key; allowed: {', '.join(PARAM_KEYS)}")
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            log = parts[0] == "log"
+            a, b, n = (float(parts[log]), float(parts[1 + log]), int(parts[2 + log]))
+            if n < 1 or (log and (a <= 0 or b <= 0)):
+                raise ValueError
+            values = list(np.geomspace(a, b, n) if log else np.linspace(a, b, n))
+        else:
+            values = [float(v) for v in text.split(",")]
+    except (ValueError, IndexError):
+        raise CaseError(f"--vary {spec!r}: expected a:b:n (n >= 1), log:a:b:n (a, b > 0) or "
+                        f"v1,v2,...") from None
+    return key, [float(v) for v in values]
+
+
+def members(cfg_source, overrides, varies) -> tuple[list[dict], list[str], np.ndarray]:
+    """Validated configs of every member (outer product of the --vary ranges)."""
+    keys = [k for k, _ in varies]
+    grid = np.array(list(itertools.product(*[v for _, v in varies])), float)
+    cfgs = [case.load(cfg_source, [*overrides, *(f"{k}={float(v)!r}" for k, v in zip(keys, row))])
+            for row in grid]
+    return cfgs, keys, grid
+
+
+def batch(cfgs):
+    """(scene, particles, stacked Params) of members that share one compiled scene."""
+    built = [case.build(c) for c in cfgs]
+    scene, particles, _ = built[0]
+    for (s, p, _), c in zip(built[1:], cfgs[1:]):
+        same = s == scene and all(np.array_equal(getattr(p, f), getattr(particles, f))
+                                  for f in ("position", "density", "mass", "phase"))
+        if not same:
+            raise CaseError("the varied keys change the compiled scene (time step or initial "
+                            "particles), e.g. c0 or sediment.mu_max through the viscous limit: "
+                            "vary only parameters that leave dt and the particles unchanged")
+    params = jax.tree.map(lambda *xs: jnp.stack(xs), *[b[2] for b in built])
+    return scene, particles, params
+
+
+def ensemble_mesh(n_members: int):
+    """A 1-D mesh over the most devices that divide the ensemble evenly."""
+    devs = jax.devices()
+    d = max(k for k in range(1, len(devs) + 1) if n_members % k == 0)
+    return Mesh(np.array(devs[:d]), ("ensemble",))
+
+
+def shard(tree, mesh):
+    """Lay the leading (ensemble) axis of every array of `tree` over the mesh."""
+    sh = NamedSharding(mesh, PartitionSpec("ensemble"))
+    return jax.tree.map(lambda x: jax.device_put(x, sh), tree)
+
+
+def _stack(tree, n):
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), tree)
+
+
+def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
+                      stream=sys.stderr, mesh=None):
+    """Run every member of a batched `params` (leading axis B) in one vmapped rollout.
+
+    on_frame(k, states) gets the batched State of frame k. One neighbour capacity serves the
+    batch; an overflow in any member reallocates for all and redoes the chunk. Returns a summary.
+    """
+    n_b = int(jax.tree.leaves(params)[0].shape[0])
+    mesh = mesh or ensemble_mesh(n_b)
+    step = make_step(scene, particles)
+    search = neighbor_search(scene)
+
+    @jax.jit
+    def chunk(states, ps, nbrs):
+        def one(s, p, nb):
+            (s, nb, rep), _ = scan_steps(step, s, p, nb, scene.steps_per_frame)
+            return s, nb, rep
+        return jax.vmap(one)(states, ps, nbrs)
+
+    state0 = initial_state(scene, particles)
+    states = shard(_stack(state0, n_b), mesh)
+    params = shard(params, mesh)
+    nbrs = shard(_stack(search.allocate(state0.position), n_b), mesh)
+    if on_frame:
+        on_frame(0, states)
+    t_start, first_s, n_realloc = _time.perf_counter(), None, 0
+    for k in range(1, scene.n_frames + 1):
+        t0 = _time.perf_counter()
+        for attempt in range(1, MAX_REALLOCATIONS + 2):
+            new, new_nbrs, rep = chunk(states, params, nbrs)
+            if not bool(jnp.any(new_nbrs.did_buffer_overflow)):
+                break
+            if attempt > MAX_REALLOCATIONS:
+                raise RuntimeError("neighbour list still overflows after reallocations")
+            worst = int(jnp.argmax(jnp.sum(new_nbrs.idx < scene.n_total, axis=(1, 2))))
+            one = search.allocate(states.position[worst], extra_capacity=8 * attempt)
+            nbrs = shard(_stack(one, n_b), mesh)
+            n_realloc += 1
+        if first_s is None:
+            first_s = _time.perf_counter() - t0
+        bad = np.asarray(rep["first_bad_step"])
+        if (bad >= 0).any():
+            b = int(np.argmax(bad >= 0))
+            step_no = (k - 1) * scene.steps_per_frame + int(bad[b]) + 1
+            member = jax.tree.map(lambda x: x[b], new)
+            raise Unstable(f"member {b}: " + describe_bad(
+                scene, particles, member, int(rep["first_bad"][b]), step_no, step_no * scene.dt))
+        states, nbrs = new, new_nbrs
+        if on_frame:
+            on_frame(k, states)
+        if progress:
+            el = _time.perf_counter() - t_start
+            print(f"\rframe {k}/{scene.n_frames}  t = {k * scene.steps_per_frame * scene.dt:.3f} s"
+                  f"  {n_b} members  {el:.0f} s elapsed", end="", file=stream, flush=True)
+    if progress:
+        print(file=stream)
+    wall = _time.perf_counter() - t_start
+    return dict(members=n_b, devices=int(mesh.devices.size), wall_s=wall, first_chunk_s=first_s,
+                reallocations=n_realloc, final_states=states)
