@@ -253,15 +253,20 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
 
 
 def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
-    """Read, override and validate a case file. path None: the packaged default case."""
+    """Read, override and validate a case file. path None: the packaged default case; a name
+    that is not a file but is a packaged case (`lab_gate`, `dam_break.toml`) loads that."""
+    packaged = resources.files("sphjax").joinpath("cases")
     if path is None:
-        text = resources.files("sphjax").joinpath("cases", DEFAULT_CASE).read_text()
-        source = DEFAULT_CASE
-    else:
-        p = Path(path)
-        if not p.is_file():
-            raise CaseError(f"case file {str(path)!r} not found")
+        path = DEFAULT_CASE
+    p = Path(path)
+    name = p.name if p.suffix == ".toml" else f"{p.name}.toml"
+    if p.is_file():
         text, source = p.read_text(), str(path)
+    elif packaged.joinpath(name).is_file() and p.parent == Path("."):
+        text, source = packaged.joinpath(name).read_text(), name
+    else:
+        shipped = sorted(c.name for c in packaged.iterdir() if c.name.endswith(".toml"))
+        raise CaseError(f"case file {str(path)!r} not found (packaged cases: {', '.join(shipped)})")
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -174,6 +174,9 @@ def main(argv=None) -> int:
     e.add_argument("--out", help="output directory (default runs/<name>_ensemble)")
     e.add_argument("--quiet", action="store_true")
     e.set_defaults(func=_ensemble)
+    from calibrate.cli import add_parser as add_calibrate
+
+    add_calibrate(sub)
     q = sub.add_parser("plot", help="write the pictures of a run directory")
     q.add_argument("dir")
     q.add_argument("--times", type=float, nargs="*", help="snapshot times, s")
@@ -181,7 +184,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     try:
         return args.func(args)
-    except CaseError as e:
+    except (CaseError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

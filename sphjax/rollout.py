@@ -4,6 +4,7 @@ list for overflow (reallocate with more room and redo the chunk), stops on insta
 step, time and particle, hands every finished frame to a callback, and reports progress."""
 from __future__ import annotations
 
+import functools
 import sys
 import time as _time
 from typing import Callable
@@ -48,8 +49,10 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
     return jax.lax.scan(body, (state, nbrs, rep0), jnp.arange(n_steps, dtype=jnp.int32))
 
 
+@functools.lru_cache(maxsize=16)
 def make_chunk(step, n_steps: int):
-    """Jitted chunk: (state, params, nbrs) -> (state, nbrs, report)."""
+    """Jitted chunk: (state, params, nbrs) -> (state, nbrs, report). Cached per step function,
+    so runs that share a `step` (simulate(..., step=step)) share the compiled program."""
 
     @jax.jit
     def chunk(state, params, nbrs):

@@ -1,0 +1,61 @@
+"""`sphjax calibrate CASE --data FILE|DATASET [--params k1,k2] [--method lm|adam] [--iters N]
+[--loss eq26|lsq] [--window T] [--landscape N] [--set k=v ...] [--out DIR]`."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from sphjax.case import CaseError
+
+
+def add_parser(sub):
+    c = sub.add_parser("calibrate", help="fit Params (default mu_B, tau_B) to observations")
+    c.add_argument("case", nargs="?", default=None)
+    c.add_argument("--data", required=True, help="observation CSV (calibrate/observations.py) "
+                   "or a shipped data set: rondon_loose, birnbaum")
+    c.add_argument("--params", default="sediment.mu_B,sediment.tau_B")
+    c.add_argument("--method", default="lm", choices=("lm", "adam"))
+    c.add_argument("--iters", type=int, default=15)
+    c.add_argument("--loss", default="eq26", choices=("eq26", "lsq"))
+    c.add_argument("--lr", type=float, default=0.1, help="Adam step in log-space")
+    c.add_argument("--window", type=float, default=None, help="truncate gradients every T s")
+    c.add_argument("--landscape", type=int, default=0, help="N x N grid of the first two params")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    c.add_argument("--out", default=None)
+    c.set_defaults(func=main)
+
+
+def main(args) -> int:
+    import jax
+
+    from sphjax import case
+
+    from . import observations, plots
+    from .fit import Fit
+
+    cfg = case.load(args.case, args.set)
+    if cfg["precision"] == "float64":
+        jax.config.update("jax_enable_x64", True)
+    if Path(args.data).is_file():
+        obs = observations.load(args.data, t_end=cfg["t_end"])
+    else:
+        obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
+    names = [n.strip() for n in args.params.split(",") if n.strip()]
+    out = Path(args.out or f"runs/{cfg['name']}_calibration")
+    out.mkdir(parents=True, exist_ok=True)
+    fit = Fit(cfg, obs, names, loss=args.loss, window=args.window)
+    print(f"calibrating {', '.join(names)} of {cfg['name']} ({fit.scene.n_fluid} particles) on "
+          f"{len(obs)} observations, {args.method}", file=sys.stderr)
+    res = fit.run(method=args.method, iters=args.iters, lr=args.lr,
+                  log=lambda s: print(s, file=sys.stderr, flush=True))
+    if args.landscape:
+        g0, g1, err = fit.landscape(res["fitted"], n=args.landscape)
+        res["landscape"] = dict(values_0=g0.tolist(), values_1=g1.tolist(), error=err.tolist())
+    (out / "calibration.json").write_text(json.dumps(res, indent=2))
+    plots.all(res, obs, out)
+    for n, v, s in zip(names, res["fitted"], res["standard_errors"]):
+        print(f"{n} = {v:.5g} +- {s:.2g}", file=sys.stderr)
+    print(f"error {res['error']:.4g} after {len(res['history'])} iterations, "
+          f"{res['wall_s']:.1f} s -> {out}", file=sys.stderr)
+    return 0

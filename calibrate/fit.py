@@ -1,0 +1,165 @@
+"""Fit driver: chosen Params fields (log-space, bounded) fitted to observations by
+Levenberg-Marquardt (residual Jacobian by jax.jacfwd) or Adam (jax.value_and_grad), with the
+Gauss-Newton covariance at the optimum and a loss landscape.
+
+Transform: p = lo (hi / lo)^sigmoid(z), so every p stays inside [lo, hi] (default
+[p0 / 100, 100 p0]) and z is unconstrained. Residuals: `eq26` r_i = w_i (pred_i - obs_i) / |obs_i|
+(the reported error is sqrt(mean r^2), eq. 26 for unit weights), `lsq` r_i = w_i (pred_i - obs_i).
+"""
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sphjax import case
+from sphjax.case import CaseError
+from sphjax.ensemble import PARAM_KEYS
+
+from . import optim
+from .model import ForwardModel
+
+
+class Fit:
+    def __init__(self, cfg, obs, names, *, loss="eq26", bounds=None, window=None,
+                 capacity_multiplier=2.0):
+        for n in names:
+            if n not in PARAM_KEYS or n == "c0":
+                raise CaseError(f"--params {n}: not a calibratable Params key; allowed: "
+                                f"{', '.join(k for k in PARAM_KEYS if k != 'c0')}")
+        if loss not in ("eq26", "lsq"):
+            raise CaseError(f"--loss {loss!r}: expected 'eq26' or 'lsq'")
+        self.cfg, self.obs, self.names, self.loss_kind = cfg, obs, list(names), loss
+        self.scene, self.particles, self.params = case.build(cfg)
+        self.fields = [PARAM_KEYS[n] for n in names]
+        dtype = jnp.dtype(self.scene.precision)
+        p0 = np.array([float(getattr(self.params, f)) for f in self.fields])
+        b = np.array(bounds, float) if bounds is not None else np.stack([p0 / 100, p0 * 100], 1)
+        self.lo, self.hi = jnp.asarray(np.log(b[:, 0]), dtype), jnp.asarray(np.log(b[:, 1]), dtype)
+        self.model = ForwardModel(self.scene, self.particles, obs, window=window,
+                                  capacity_multiplier=capacity_multiplier)
+        self.obs_v = jnp.asarray(obs.value, dtype)
+        scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
+        self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
+        self.traces = 0  # incremented when the residual function is (re)traced
+        self._vg = jax.jit(jax.value_and_grad(self._cost_aux, has_aux=True))
+        self._jac = jax.jit(jax.jacfwd(self._residuals, has_aux=True))
+        self._res = jax.jit(self._residuals)
+        self._cost = jax.jit(lambda z: self._cost_aux(z)[0])
+
+    # parameter transform -------------------------------------------------------------
+    def to_params(self, z):
+        return jnp.exp(self.lo + (self.hi - self.lo) * jax.nn.sigmoid(z))
+
+    def to_z(self, p):
+        u = (jnp.log(jnp.asarray(p, self.lo.dtype)) - self.lo) / (self.hi - self.lo)
+        u = jnp.clip(u, 1e-6, 1 - 1e-6)
+        return jnp.log(u) - jnp.log1p(-u)
+
+    def _residuals(self, z):
+        self.traces += 1
+        p = self.to_params(z)
+        params = self.params.replace(**{f: p[i] for i, f in enumerate(self.fields)})
+        pred, aux = self.model.forward(params)
+        return self.rw * (pred - self.obs_v), (pred, aux)
+
+    def _cost_aux(self, z):
+        r, aux = self._residuals(z)
+        return 0.5 * jnp.sum(r * r), aux
+
+    def error(self, r) -> float:
+        """eq. 26 (for loss='eq26') or the RMS residual."""
+        return float(jnp.sqrt(jnp.mean(r * r)))
+
+    @staticmethod
+    def _check(aux, what):
+        if bool(aux["overflow"]):
+            raise RuntimeError(f"neighbour list overflowed during the {what}: raise the headroom "
+                               f"(capacity_multiplier) of the fit")
+        if bool(aux["unstable"]):
+            raise RuntimeError(f"the rollout went unstable during the {what}: narrow the bounds")
+
+    # the fit ---------------------------------------------------------------------------
+    def run(self, *, method="lm", iters=20, p_init=None, lr=0.1, tol=1e-6, log=print):
+        z = self.to_z(p_init if p_init is not None else
+                      [float(getattr(self.params, f)) for f in self.fields])
+        hist = []
+        t0 = time.perf_counter()
+        n_grad = 0
+        if method == "lm":
+            init, update = optim.levenberg_marquardt()
+        elif method == "adam":
+            init, update = optim.adam(lr=lr)
+        else:
+            raise CaseError(f"--method {method!r}: expected 'lm' or 'adam'")
+        state = init(z)
+        for it in range(iters):
+            if method == "lm":
+                J, (r, (pred, aux)) = self._jac(z)
+                self._check(aux, "fit")
+                n_grad += 1
+                grad = J.T @ r
+                z_new, state, accepted = update(r, J, state, z, self._cost)
+            else:
+                (cost, (pred, aux)), grad = self._vg(z)
+                self._check(aux, "fit")
+                n_grad += 1
+                r = self.rw * (pred - self.obs_v)
+                z_new, state = update(grad, state, z)
+                accepted = True
+            rec = dict(iter=it, error=self.error(r), cost=float(0.5 * r @ r),
+                       grad_norm=float(jnp.linalg.norm(grad)),
+                       params=[float(v) for v in self.to_params(z)], accepted=bool(accepted))
+            hist.append(rec)
+            log(f"iter {it:3d}  error {rec['error']:.5g}  |grad| {rec['grad_norm']:.3g}  "
+                + "  ".join(f"{n} {v:.5g}" for n, v in zip(self.names, rec["params"])))
+            step = float(jnp.max(jnp.abs(z_new - z)))
+            z = z_new
+            if accepted and step < tol:
+                break
+        J, (r, (pred, aux)) = self._jac(z)
+        self._check(aux, "fit")
+        unc = self.uncertainty(z, r, J)
+        return dict(names=self.names, method=method, initial=hist[0]["params"] if hist else None,
+                    fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
+                    history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad + 1,
+                    predictions=[float(v) for v in pred], **unc)
+
+    def uncertainty(self, z, r, J):
+        """Gauss-Newton covariance sigma^2 (J^T J)^-1 in parameter space (delta method)."""
+        p = self.to_params(z)
+        u = jax.nn.sigmoid(z)
+        dpdz = p * (self.hi - self.lo) * u * (1 - u)
+        Jp = J / dpdz[None, :]
+        n, k = J.shape
+        sigma2 = float(r @ r) / max(n - k, 1)
+        try:
+            cov = sigma2 * np.linalg.inv(np.asarray(Jp.T @ Jp, float))
+        except np.linalg.LinAlgError:
+            cov = np.full((k, k), np.nan)
+        se = np.sqrt(np.clip(np.diag(cov), 0, None))
+        corr = cov / np.outer(se, se) if np.all(se > 0) else np.full((k, k), np.nan)
+        return dict(standard_errors=se.tolist(), covariance=cov.tolist(),
+                    correlation=corr.tolist(), sigma2=sigma2)
+
+    def landscape(self, centre, factor=3.0, n=5):
+        """eq. 26 error on an n x n log grid of the first two parameters (factor around
+        `centre`), all in one vmapped forward run. Returns (values_0, values_1, error[n, n])."""
+        c = np.asarray(centre, float)
+        g0 = np.geomspace(c[0] / factor, c[0] * factor, n)
+        g1 = np.geomspace(c[1] / factor, c[1] * factor, n)
+        P0, P1 = np.meshgrid(g0, g1, indexing="ij")
+        rest = c[2:]
+
+        def err(p0, p1):
+            vals = jnp.concatenate([jnp.stack([p0, p1]), jnp.asarray(rest, p0.dtype)])
+            params = self.params.replace(**{f: vals[i] for i, f in enumerate(self.fields)})
+            pred, _ = self.model.forward(params)
+            r = self.rw * (pred - self.obs_v)
+            return jnp.sqrt(jnp.mean(r * r))
+
+        dt = self.lo.dtype
+        e = jax.jit(jax.vmap(err))(jnp.asarray(P0.ravel(), dt), jnp.asarray(P1.ravel(), dt))
+        return g0, g1, np.asarray(e).reshape(n, n)

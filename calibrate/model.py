@@ -1,0 +1,96 @@
+"""The differentiable forward model: Params -> predicted observations, through the whole
+`lax.scan` rollout (one outer scan over output frames, each an inner scan of checkpointed steps).
+
+Observations are predicted from the frames (every `output_interval`) by linear interpolation in
+time; the observables are the smooth ones of `sphjax.observe` (column integrals, soft maximum).
+The neighbour list is allocated once, generously, outside the differentiated function; every
+evaluation returns its overflow flag, which the fit driver checks.
+"""
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sphjax import Phase, observe, rollout
+from sphjax.step import make_step, neighbor_search
+
+from .observations import NEEDS_X
+
+
+def interpolation_matrix(t_obs, frame_times):
+    """(n_obs, n_frames) weights of linear interpolation in time."""
+    w = np.zeros((len(t_obs), len(frame_times)))
+    for i, t in enumerate(t_obs):
+        k = int(np.clip(np.searchsorted(frame_times, t) - 1, 0, len(frame_times) - 2))
+        a = (t - frame_times[k]) / (frame_times[k + 1] - frame_times[k])
+        w[i, k], w[i, k + 1] = 1.0 - a, a
+    return w
+
+
+class ForwardModel:
+    """forward(params) -> (predictions (n_obs,), aux dict(overflow, unstable))."""
+
+    def __init__(self, scene, particles, obs, *, capacity_multiplier: float = 2.0,
+                 window: float | None = None):
+        """window: cut the gradient every `window` seconds (truncated backpropagation: each
+        window's observations are differentiated through that window only), for long,
+        chaotic rollouts whose full-horizon gradients explode (DESIGN.md)."""
+        self.scene, self.particles, self.obs = scene, particles, obs
+        nf = scene.n_fluid
+        dtype = jnp.dtype(scene.precision)
+        self.step = make_step(scene, particles)
+        self.state0 = rollout.initial_state(scene, particles)
+        search = neighbor_search(scene)
+        self.nbrs0 = search.allocate(self.state0.position)
+        extra = int(math.ceil(self.nbrs0.idx.shape[1] * (capacity_multiplier - 1.0)))
+        self.nbrs0 = search.allocate(self.state0.position, extra_capacity=extra)
+        frame_dt = scene.steps_per_frame * scene.dt
+        self.n_frames = int(math.ceil(obs.t.max() / frame_dt - 1e-9)) + 1
+        frame_times = frame_dt * np.arange(self.n_frames + 1)
+        self.window_frames = max(1, round(window / frame_dt)) if window else 0
+        self.W = jnp.asarray(interpolation_matrix(obs.t, frame_times), dtype)
+        stations = sorted({float(x) for q, x in zip(obs.quantity, obs.x) if q in NEEDS_X})
+        self.stations = jnp.asarray(stations if stations else [0.0], dtype)
+        col = {s: i for i, s in enumerate(stations)}
+        n_s = len(self.stations)
+        # column of each observation in the per-frame observable vector
+        # [sediment_height(S), free_surface(S), water_front, sediment_front]
+        self.column = np.array([
+            col[float(x)] if q == "sediment_height" else n_s + col[float(x)] if q == "free_surface"
+            else 2 * n_s if q == "water_front" else 2 * n_s + 1
+            for q, x in zip(obs.quantity, obs.x)])
+        phase = particles.phase[:nf]
+        self.sed = jnp.asarray(phase == Phase.SEDIMENT)
+        self.water = jnp.asarray(phase == Phase.WATER)
+        self.fluid = jnp.ones(nf, bool)
+        self.mass = jnp.asarray(particles.mass[:nf], dtype)
+        self.b = 2.0 * scene.h
+
+    def observables(self, state):
+        nf, dp = self.scene.n_fluid, self.scene.dp
+        pos = state.position[:nf]
+        vol = self.mass / state.density[:nf]
+        sed_h = observe.sediment_height(pos, vol, self.sed, self.stations, self.b)
+        fs_h = observe.free_surface_height(pos, vol, self.fluid, self.stations, self.b)
+        wf = observe.smooth_front(pos, self.water, dp) if bool(self.water.any()) else jnp.zeros((), pos.dtype)
+        sf = observe.smooth_front(pos, self.sed, dp) if bool(self.sed.any()) else jnp.zeros((), pos.dtype)
+        return jnp.concatenate([sed_h, fs_h, wf[None], sf[None]])
+
+    def forward(self, params):
+        def frame(carry, k):
+            st, nb = carry
+            if self.window_frames:
+                cut = (k % self.window_frames) == 0
+                st = jax.tree.map(lambda a: jnp.where(cut, jax.lax.stop_gradient(a), a), st)
+            (st, nb, rep), _ = rollout.scan_steps(self.step, st, params, nb,
+                                                  self.scene.steps_per_frame, checkpoint=True)
+            return (st, nb), (self.observables(st), rep["first_bad_step"] >= 0)
+
+        (st, nb), (series, bad) = jax.lax.scan(frame, (self.state0, self.nbrs0),
+                                               jnp.arange(self.n_frames))
+        series = jnp.concatenate([self.observables(self.state0)[None], series])  # (F+1, C)
+        pred = jnp.sum(self.W * series[:, self.column].T, axis=1)
+        return pred, dict(overflow=nb.did_buffer_overflow, unstable=jnp.any(bad))

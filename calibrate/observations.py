@@ -1,0 +1,116 @@
+"""Observations for calibration, as CSV.
+
+Format (header required; `#` lines are comments; one observation per row):
+
+    quantity,t,x,value,weight
+    sediment_height,0.10,0.05,0.0821,1
+    free_surface,0.32,0.10,0.214,1
+    water_front,0.40,,0.62,1
+    sediment_front,1.32,,0.197,1
+
+quantity: sediment_height (m, the sediment surface at station x: also what a sediment profile
+at time t is, point by point), free_surface (m, top of all fluid at x), water_front or
+sediment_front (m, from the back wall; x empty). t in s; weight optional (default 1).
+The shipped data sets convert to this format with `from_dataset(name)`.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from sphjax import data
+from sphjax.case import CaseError
+
+QUANTITIES = ("sediment_height", "free_surface", "water_front", "sediment_front")
+NEEDS_X = ("sediment_height", "free_surface")
+MIN_HEIGHT = 2e-3  # m: profile points thinner than this are left out of the shipped data sets
+
+
+@dataclasses.dataclass(frozen=True)
+class Observations:
+    quantity: tuple   # (n,) names
+    t: np.ndarray     # (n,) s
+    x: np.ndarray     # (n,) m (nan for fronts)
+    value: np.ndarray  # (n,)
+    weight: np.ndarray  # (n,)
+
+    def __len__(self):
+        return len(self.t)
+
+
+def _num(text, row, col, path):
+    try:
+        v = float(text)
+    except ValueError:
+        raise CaseError(f"{path}: row {row}, {col} = {text!r}: expected a number") from None
+    if not np.isfinite(v):
+        raise CaseError(f"{path}: row {row}, {col} = {text!r}: expected a finite number")
+    return v
+
+
+def load(path, *, t_end: float | None = None) -> Observations:
+    """Read and validate an observation CSV (one-line CaseError on any bad row)."""
+    p = Path(path)
+    if not p.is_file():
+        raise CaseError(f"observation file {str(path)!r} not found")
+    lines = [ln for ln in p.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    rows = list(csv.reader(lines))
+    if not rows or [c.strip() for c in rows[0][:4]] != ["quantity", "t", "x", "value"]:
+        raise CaseError(f"{path}: header = {rows[0] if rows else ''!r}: expected "
+                        f"'quantity,t,x,value[,weight]'")
+    q, t, x, v, w = [], [], [], [], []
+    for i, r in enumerate(rows[1:], start=2):
+        r = [c.strip() for c in r] + [""] * (5 - len(r))
+        if r[0] not in QUANTITIES:
+            raise CaseError(f"{path}: row {i}, quantity = {r[0]!r}: expected one of "
+                            f"{', '.join(QUANTITIES)}")
+        tt = _num(r[1], i, "t", path)
+        if tt < 0 or (t_end is not None and tt > t_end + 1e-9):
+            raise CaseError(f"{path}: row {i}, t = {tt}: outside the simulated 0..{t_end} s "
+                            f"(raise t_end with --set t_end=...)")
+        if r[0] in NEEDS_X:
+            xx = _num(r[2], i, "x", path)
+        elif r[2]:
+            raise CaseError(f"{path}: row {i}, x = {r[2]!r}: must be empty for {r[0]}")
+        else:
+            xx = np.nan
+        ww = _num(r[4], i, "weight", path) if r[4] else 1.0
+        if ww <= 0:
+            raise CaseError(f"{path}: row {i}, weight = {ww}: expected a positive number")
+        q.append(r[0]); t.append(tt); x.append(xx); v.append(_num(r[3], i, "value", path)); w.append(ww)
+    if not q:
+        raise CaseError(f"{path}: no observations")
+    return Observations(tuple(q), np.array(t), np.array(x), np.array(v), np.array(w))
+
+
+def save(obs: Observations, path, comment: str = ""):
+    with open(path, "w") as fh:
+        for line in comment.splitlines():
+            fh.write(f"# {line}\n")
+        fh.write("quantity,t,x,value,weight\n")
+        for q, t, x, v, w in zip(obs.quantity, obs.t, obs.x, obs.value, obs.weight):
+            fh.write(f"{q},{t!r},{'' if np.isnan(x) else repr(float(x))},{float(v)!r},{float(w)!r}\n")
+
+
+def from_dataset(name: str, *, t_end: float | None = None) -> Observations:
+    """The shipped data sets in this format: 'rondon_loose' (front and the surface profiles),
+    'birnbaum' (front). Points after t_end are dropped."""
+    q, t, x, v = [], [], [], []
+    if name == "rondon_loose":
+        tf, xf = data.rondon_loose_front()
+        q += ["sediment_front"] * len(tf); t += list(tf); x += [np.nan] * len(tf); v += list(xf)
+        for tp, (px, py) in data.rondon_loose_profiles().items():
+            thick = py > MIN_HEIGHT  # eq. 26 divides by the value: skip the vanishing tail
+            px, py = px[thick], py[thick]
+            q += ["sediment_height"] * len(px); t += [tp] * len(px); x += list(px); v += list(py)
+    elif name == "birnbaum":
+        tf, xf = data.birnbaum_front()
+        q += ["sediment_front"] * len(tf); t += list(tf); x += [np.nan] * len(tf); v += list(xf)
+    else:
+        raise CaseError(f"--data {name!r}: not a file, nor a shipped data set (rondon_loose, birnbaum)")
+    keep = [i for i, tt in enumerate(t) if t_end is None or tt <= t_end + 1e-9]
+    pick = lambda a: np.array([a[i] for i in keep], float)
+    return Observations(tuple(q[i] for i in keep), pick(t), pick(x), pick(v), np.ones(len(keep)))

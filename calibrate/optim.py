@@ -1,0 +1,63 @@
+"""Optimisers in plain JAX (no optax), each an (init, update) pair of pure functions.
+
+Adam (Kingma & Ba 2015) on a scalar loss with its gradient, and Levenberg-Marquardt on a
+residual vector with its Jacobian (damped Gauss-Newton; the damping shrinks after an accepted
+step and grows after a rejected one, Nielsen's rule of thumb).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+
+class AdamState(NamedTuple):
+    step: jnp.ndarray
+    m: jnp.ndarray
+    v: jnp.ndarray
+
+
+def adam(lr: float = 0.1, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8):
+    """init(z) -> state; update(grad, state, z) -> (z_new, state)."""
+
+    def init(z):
+        return AdamState(jnp.zeros((), jnp.int32), jnp.zeros_like(z), jnp.zeros_like(z))
+
+    def update(grad, state, z):
+        k = state.step + 1
+        m = b1 * state.m + (1 - b1) * grad
+        v = b2 * state.v + (1 - b2) * grad * grad
+        mhat, vhat = m / (1 - b1**k), v / (1 - b2**k)
+        return z - lr * mhat / (jnp.sqrt(vhat) + eps), AdamState(k, m, v)
+
+    return init, update
+
+
+class LMState(NamedTuple):
+    damping: jnp.ndarray
+    nu: jnp.ndarray
+
+
+def levenberg_marquardt(damping: float = 1e-2):
+    """init(z) -> state; update(r, J, state, z, cost_fn) -> (z_new, state, accepted).
+
+    r (n,) residuals and J (n, p) their Jacobian at z; cost_fn(z) -> 0.5 |r(z)|^2 evaluates a
+    trial step (a forward run, no derivatives)."""
+
+    def init(z):
+        return LMState(jnp.asarray(damping, z.dtype), jnp.asarray(2.0, z.dtype))
+
+    def update(r, J, state, z, cost_fn):
+        jtj, g = J.T @ J, J.T @ r
+        a = jtj + state.damping * jnp.diag(jnp.diag(jtj) + 1e-12)
+        dz = -jnp.linalg.solve(a, g)
+        cost0, cost1 = 0.5 * r @ r, cost_fn(z + dz)
+        predicted = -(g @ dz + 0.5 * dz @ jtj @ dz)
+        rho = (cost0 - cost1) / jnp.maximum(predicted, 1e-30)
+        accepted = (rho > 0) & jnp.isfinite(cost1)
+        shrink = jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+        new = LMState(jnp.where(accepted, state.damping * shrink, state.damping * state.nu),
+                      jnp.where(accepted, 2.0, state.nu * 2.0).astype(z.dtype))
+        return jnp.where(accepted, z + dz, z), new, accepted
+
+    return init, update
