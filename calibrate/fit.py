@@ -22,6 +22,10 @@ from . import optim
 from .model import ForwardModel
 
 
+class FitError(RuntimeError):
+    """A fit could not go on (overflow, instability): the message says what to change."""
+
+
 class Fit:
     def __init__(self, cfg, obs, names, *, loss="eq26", bounds=None, window=None,
                  capacity_multiplier=2.0):
@@ -45,7 +49,7 @@ class Fit:
         self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
         self.traces = 0  # incremented when the residual function is (re)traced
         self._vg = jax.jit(jax.value_and_grad(self._cost_aux, has_aux=True))
-        self._jac = jax.jit(jax.jacfwd(self._residuals, has_aux=True))
+        self._jac = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
         self._res = jax.jit(self._residuals)
         self._cost = jax.jit(lambda z: self._cost_aux(z)[0])
 
@@ -65,6 +69,10 @@ class Fit:
         pred, aux = self.model.forward(params)
         return self.rw * (pred - self.obs_v), (pred, aux)
 
+    def _residuals_with_r(self, z):
+        r, aux = self._residuals(z)
+        return r, (r, aux)
+
     def _cost_aux(self, z):
         r, aux = self._residuals(z)
         return 0.5 * jnp.sum(r * r), aux
@@ -76,10 +84,10 @@ class Fit:
     @staticmethod
     def _check(aux, what):
         if bool(aux["overflow"]):
-            raise RuntimeError(f"neighbour list overflowed during the {what}: raise the headroom "
+            raise FitError(f"neighbour list overflowed during the {what}: raise the headroom "
                                f"(capacity_multiplier) of the fit")
         if bool(aux["unstable"]):
-            raise RuntimeError(f"the rollout went unstable during the {what}: narrow the bounds")
+            raise FitError(f"the rollout went unstable during the {what}: narrow the bounds")
 
     # the fit ---------------------------------------------------------------------------
     def run(self, *, method="lm", iters=20, p_init=None, lr=0.1, tol=1e-6, log=print):

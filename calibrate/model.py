@@ -65,6 +65,8 @@ class ForwardModel:
         phase = particles.phase[:nf]
         self.sed = jnp.asarray(phase == Phase.SEDIMENT)
         self.water = jnp.asarray(phase == Phase.WATER)
+        self.has_water = bool(np.any(phase == Phase.WATER))
+        self.has_sediment = bool(np.any(phase == Phase.SEDIMENT))
         self.fluid = jnp.ones(nf, bool)
         self.mass = jnp.asarray(particles.mass[:nf], dtype)
         self.b = 2.0 * scene.h
@@ -75,8 +77,8 @@ class ForwardModel:
         vol = self.mass / state.density[:nf]
         sed_h = observe.sediment_height(pos, vol, self.sed, self.stations, self.b)
         fs_h = observe.free_surface_height(pos, vol, self.fluid, self.stations, self.b)
-        wf = observe.smooth_front(pos, self.water, dp) if bool(self.water.any()) else jnp.zeros((), pos.dtype)
-        sf = observe.smooth_front(pos, self.sed, dp) if bool(self.sed.any()) else jnp.zeros((), pos.dtype)
+        wf = observe.smooth_front(pos, self.water, dp) if self.has_water else jnp.zeros((), pos.dtype)
+        sf = observe.smooth_front(pos, self.sed, dp) if self.has_sediment else jnp.zeros((), pos.dtype)
         return jnp.concatenate([sed_h, fs_h, wf[None], sf[None]])
 
     def forward(self, params):

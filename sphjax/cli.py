@@ -182,9 +182,11 @@ def main(argv=None) -> int:
     q.add_argument("--times", type=float, nargs="*", help="snapshot times, s")
     q.set_defaults(func=_plot)
     args = p.parse_args(argv)
+    from calibrate.fit import FitError
+
     try:
         return args.func(args)
-    except (CaseError, RuntimeError) as e:
+    except (CaseError, FitError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,73 @@
+"""Twin experiment: synthetic observations from known Params, then fits from wrong starts.
+
+    python -m calibrate.twin [--dp 0.02] [--t-end 0.3] [--noise 0.02] [--method lm]
+
+Synthetic sediment-height curves at x = 0.05 and 0.14 m of the lab case (every 0.02 s) from
+(mu_B*, tau_B*); fits start from 3x and 1/3x the truth. Prints JSON lines and a table.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sphjax import case
+
+from .fit import Fit
+from .observations import Observations
+
+# Both terms of the Bingham-Cross law matter at the scour's shear rates (10-100 1/s) for this
+# truth: mu_B gdot ~ tau_B at gdot ~ 100 1/s, with the cap mu_max = 10 Pa s at rest. (With the
+# paper's mu_B = 0.01, tau_B = 250 the flow is a ~10 Pa s Newtonian fluid almost everywhere and
+# the pair is not identifiable from heights: a long valley in the landscape.)
+TRUTH = {"sediment.mu_B": 0.5, "sediment.tau_B": 50.0}
+BOUNDS = [[0.05, 5.0], [5.0, 500.0]]
+
+
+def synthetic(cfg, stations=(0.05, 0.14), every=0.02, truth=TRUTH, noise=0.0, seed=0):
+    t = np.arange(every, cfg["t_end"] + 1e-9, every)
+    tt, xx = np.meshgrid(t, stations, indexing="ij")
+    obs = Observations(("sediment_height",) * tt.size, tt.ravel(), xx.ravel(),
+                       np.ones(tt.size), np.ones(tt.size))
+    fit = Fit(cfg, obs, list(truth), bounds=BOUNDS)
+    pred = np.asarray(fit._res(fit.to_z(list(truth.values())))[1][0])
+    if noise:
+        pred = pred * (1 + noise * np.random.default_rng(seed).standard_normal(pred.shape))
+    return Observations(obs.quantity, obs.t, obs.x, pred, obs.weight)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--dp", type=float, default=0.02)
+    ap.add_argument("--t-end", type=float, default=0.3)
+    ap.add_argument("--noise", type=float, default=0.0)
+    ap.add_argument("--method", default="lm")
+    ap.add_argument("--iters", type=int, default=20)
+    ap.add_argument("--x64", action="store_true")
+    a = ap.parse_args()
+    if a.x64:
+        jax.config.update("jax_enable_x64", True)
+    over = [f"dp={a.dp}", f"t_end={a.t_end}", "sediment.mu_max=10.0"]
+    if a.x64:
+        over.append('precision="float64"')
+    cfg = case.load("lab_gate", over)
+    obs = synthetic(cfg, noise=a.noise)
+    truth = np.array(list(TRUTH.values()))
+    for start in (3.0, 1.0 / 3.0):
+        fit = Fit(cfg, obs, list(TRUTH), bounds=BOUNDS)
+        res = fit.run(method=a.method, iters=a.iters, p_init=truth * start,
+                      log=lambda s: print(s, flush=True))
+        rel = np.asarray(res["fitted"]) / truth - 1
+        z = (np.asarray(res["fitted"]) - truth) / np.asarray(res["standard_errors"])
+        print(json.dumps(dict(start=start, noise=a.noise, fitted=res["fitted"],
+                              rel_error=rel.tolist(), standard_errors=res["standard_errors"],
+                              z_scores=z.tolist(), iterations=len(res["history"]),
+                              wall_s=res["wall_s"], traces=fit.traces,
+                              correlation=res["correlation"][0][1])))
+
+
+if __name__ == "__main__":
+    main()
