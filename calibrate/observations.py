@@ -92,7 +92,7 @@ def save(obs: Observations, path, comment: str = ""):
             fh.write(f"# {line}\n")
         fh.write("quantity,t,x,value,weight\n")
         for q, t, x, v, w in zip(obs.quantity, obs.t, obs.x, obs.value, obs.weight):
-            fh.write(f"{q},{t!r},{'' if np.isnan(x) else repr(float(x))},{float(v)!r},{float(w)!r}\n")
+            fh.write(f"{q},{float(t)!r},{'' if np.isnan(x) else repr(float(x))},{float(v)!r},{float(w)!r}\n")
 
 
 def from_dataset(name: str, *, t_end: float | None = None) -> Observations:

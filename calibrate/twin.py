@@ -20,11 +20,13 @@ from .fit import Fit
 from .observations import Observations
 
 # Both terms of the Bingham-Cross law matter at the scour's shear rates (10-100 1/s) for this
-# truth: mu_B gdot ~ tau_B at gdot ~ 100 1/s, with the cap mu_max = 10 Pa s at rest. (With the
-# paper's mu_B = 0.01, tau_B = 250 the flow is a ~10 Pa s Newtonian fluid almost everywhere and
-# the pair is not identifiable from heights: a long valley in the landscape.)
-TRUTH = {"sediment.mu_B": 0.5, "sediment.tau_B": 50.0}
-BOUNDS = [[0.05, 5.0], [5.0, 500.0]]
+# truth: mu_B gdot ~ tau_B at gdot ~ 20 1/s, and the cap mu_max = 100 Pa s only acts near rest.
+# (Measured: with mu_B = 0.5, tau_B = 50 and a cap of 10 Pa s the stress is ~tau_B wherever the
+# bed flows, mu_B is not identifiable from heights, and fits from 1/3 of the truth stop at
+# mu_B = 0.09 with an error of 3e-6: a valley in the landscape, correlation -0.94.)
+TRUTH = {"sediment.mu_B": 1.0, "sediment.tau_B": 20.0}
+BOUNDS = [[0.1, 10.0], [2.0, 200.0]]
+CAP = 100.0  # mu_max, Pa s
 
 
 def synthetic(cfg, stations=(0.05, 0.14), every=0.02, truth=TRUTH, noise=0.0, seed=0):
@@ -50,7 +52,7 @@ def main():
     a = ap.parse_args()
     if a.x64:
         jax.config.update("jax_enable_x64", True)
-    over = [f"dp={a.dp}", f"t_end={a.t_end}", "sediment.mu_max=10.0"]
+    over = [f"dp={a.dp}", f"t_end={a.t_end}", f"sediment.mu_max={CAP}"]
     if a.x64:
         over.append('precision="float64"')
     cfg = case.load("lab_gate", over)

@@ -40,4 +40,4 @@ def test_grad_sediment_height_wrt_rheology_and_gate(x64):
     g = np.asarray(g)
     print("autodiff", g, "central FD", fd)
     assert np.all(np.isfinite(g)) and np.all(g != 0)
-    np.testing.assert_allclose(g, fd, rtol=0.05)
+    np.testing.assert_allclose(g, fd, rtol=0.01)  # measured 0.2 %, 0.02 %, 0.3 %

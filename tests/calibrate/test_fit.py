@@ -1,0 +1,46 @@
+"""Calibration: optimisers on a known problem, one compiled function for every iteration, and a
+small twin experiment on the lab case (one parameter, coarse, float64)."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from calibrate import optim
+from calibrate.fit import Fit
+from calibrate.twin import BOUNDS, CAP, TRUTH, synthetic
+from sphjax import case
+
+
+def test_optimisers_on_a_quadratic_and_rosenbrock_residuals():
+    target = jnp.array([1.0, -2.0])
+    init, update = optim.adam(lr=0.1)
+    z, st = jnp.zeros(2), None
+    st = init(z)
+    for _ in range(400):
+        z, st = update(2 * (z - target), st, z)
+    np.testing.assert_allclose(z, target, atol=1e-3)
+    res = lambda z: jnp.array([10 * (z[1] - z[0] ** 2), 1 - z[0]])
+    cost = lambda z: 0.5 * jnp.sum(res(z) ** 2)
+    init, update = optim.levenberg_marquardt()
+    z = jnp.array([-1.2, 1.0])
+    st = init(z)
+    for _ in range(100):
+        z, st, _ = update(res(z), jax.jacfwd(res)(z), st, z, cost)
+    np.testing.assert_allclose(z, [1.0, 1.0], atol=1e-6)
+
+
+def test_twin_one_parameter_recovers_truth_without_retrace(x64):
+    cfg = case.load("lab_gate", ["dp=0.025", "t_end=0.12", f"sediment.mu_max={CAP}",
+                                 'precision="float64"'])
+    obs = synthetic(cfg, truth=TRUTH)
+    # fit tau_B alone (mu_B at its true value), from 3x the truth
+    cfg_fixed = case.load("lab_gate", ["dp=0.025", "t_end=0.12", f"sediment.mu_max={CAP}",
+                                       'precision="float64"', f"sediment.mu_B={TRUTH['sediment.mu_B']}"])
+    fit = Fit(cfg_fixed, obs, ["sediment.tau_B"], bounds=[BOUNDS[1]])
+    traces = []
+    res = fit.run(method="lm", iters=10, p_init=[3 * TRUTH["sediment.tau_B"]],
+                  log=lambda s: traces.append(fit.traces))
+    assert abs(res["fitted"][0] / TRUTH["sediment.tau_B"] - 1) < 0.02, res["fitted"]
+    assert res["history"][-1]["error"] < 0.1 * res["history"][0]["error"]
+    # one compiled Jacobian (and one trial-cost function) serve every iteration
+    assert traces[0] == traces[-1] == 2, traces
+    assert np.isfinite(res["standard_errors"][0])
