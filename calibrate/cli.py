@@ -34,7 +34,12 @@ def main(args) -> int:
     from . import observations, plots
     from .fit import Fit
 
-    cfg = case.load(args.case, args.set)
+    # float64 unless asked otherwise: a float32 forward-mode Jacobian through a 2 s rollout went
+    # NaN on the Birnbaum case where float64 (and float32 reverse mode) stayed finite
+    sets = list(args.set)
+    if not any(s.split("=", 1)[0].strip() == "precision" for s in sets):
+        sets.append('precision="float64"')
+    cfg = case.load(args.case, sets)
     if cfg["precision"] == "float64":
         jax.config.update("jax_enable_x64", True)
     if Path(args.data).is_file():

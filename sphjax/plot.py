@@ -195,7 +195,36 @@ def front_vs_data(run, dataset: str, out_dir) -> float:
     ax.grid(alpha=0.3)
     fig.savefig(Path(out_dir) / f"front_vs_{dataset}.png", dpi=120)
     plt.close(fig)
+    if dataset == "rondon_loose":
+        profiles_vs_rondon(run, out_dir)
     return err["error"]
+
+
+def profiles_vs_rondon(run, out_dir) -> dict:
+    """Granular surface (smooth sediment height) against the Rondon et al. profiles, eq. 26 on
+    the profile points thicker than 2 mm, at each profile time within the run."""
+    import jax.numpy as jnp
+
+    nf, sed, vol = _sediment_arrays(run)
+    h = float(run["attrs"]["h"])
+    errs = {}
+    fig, ax = plt.subplots(figsize=(7, 3.8), constrained_layout=True)
+    for t, (px, py) in data.rondon_loose_profiles().items():
+        if t > run["time"][-1] + 1e-9:
+            continue
+        k = _frame_at(run, t)
+        sim = np.asarray(observe.sediment_height(jnp.asarray(run["position"][k, :nf]),
+                                                 jnp.asarray(vol[k]), jnp.asarray(sed), px, 2 * h))
+        thick = py > 2e-3
+        errs[t] = float(np.sqrt(np.mean(((py[thick] - sim[thick]) / py[thick]) ** 2)))
+        line, = ax.plot(px, py, "o", ms=3, label=f"Rondon t = {t:g} s")
+        ax.plot(px, sim, "-", c=line.get_color(), label=f"sphjax (eq. 26 {100 * errs[t]:.0f} %)")
+    ax.set(xlabel="x (m)", ylabel="granular surface (m)", title="loose column profiles")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.savefig(Path(out_dir) / "profiles_vs_rondon_loose.png", dpi=120)
+    plt.close(fig)
+    return errs
 
 
 def ensemble_summary(path, stations, times, out_dir, *, h: float):

@@ -1,0 +1,57 @@
+"""Skip what a scene doesn't need: cost per particle-step of the single-phase dam-break step,
+the two-phase lab step, and the lab step with every option on (all physics terms), at similar N.
+
+    python benchmarks/step_cost.py [--steps 400]
+
+Prints JSON lines and a Markdown table (medians of 3). Asserts nothing.
+"""
+import argparse
+import json
+import time
+
+import jax
+import numpy as np
+
+from sphjax import case, rollout
+from sphjax.step import make_step, neighbor_search
+
+SETUPS = [
+    ("dam break, single phase", "dam_break", ["dp=0.02"]),
+    ("lab case, two phase + gate", "lab_gate", ["dp=0.007"]),
+    ("lab case, HBP law, beta = 1", "lab_gate", ["dp=0.007", 'sediment.law="hbp"', "beta=1.0"]),
+]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=400)
+    a = ap.parse_args()
+    rows = []
+    for label, name, over in SETUPS:
+        cfg = case.load(name, over)
+        scene, particles, params = case.build(cfg)
+        step = make_step(scene, particles)
+        state = rollout.initial_state(scene, particles)
+        nbrs = neighbor_search(scene).allocate(state.position)
+        run = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, a.steps)[0])
+        jax.block_until_ready(run(state, params, nbrs))
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            jax.block_until_ready(run(state, params, nbrs))
+            times.append(time.perf_counter() - t0)
+        t = float(np.median(times))
+        row = dict(setup=label, n_fluid=scene.n_fluid, capacity=int(nbrs.idx.shape[1]),
+                   us_per_particle_step=1e6 * t / (a.steps * scene.n_fluid),
+                   particle_steps_per_s=a.steps * scene.n_fluid / t)
+        rows.append(row)
+        print(json.dumps(row))
+    print("\n| setup | fluid particles | neighbour capacity | us per particle-step | particle-steps/s |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['setup']} | {r['n_fluid']} | {r['capacity']} | {r['us_per_particle_step']:.2f} | "
+              f"{r['particle_steps_per_s']:.3g} |")
+
+
+if __name__ == "__main__":
+    main()
