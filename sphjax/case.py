@@ -394,10 +394,15 @@ def build(cfg):
     dt_max = integrate.step_bound(
         h, max_accel=cfg["gravity"] or 1.0, max_c=cfg["c0"], max_m=0.0,
         min_rho_over_mu=min(rho_over_mu), alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
-    if dt_max < MIN_DT:
-        raise CaseError(f"sediment.mu_max = {cfg['sediment.mu_max']}: the viscous limit "
-                        f"0.125 h^2 rho / mu_max gives dt = {dt_max:.2g} s < {MIN_DT:g} s; "
-                        f"lower mu_max or raise dp")
+    dt_acoustic = integrate.step_bound(
+        h, max_accel=cfg["gravity"] or 1.0, max_c=cfg["c0"], max_m=0.0, min_rho_over_mu=math.inf,
+        alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
+    if dt_max < max(MIN_DT, dt_acoustic / MAX_VISCOUS_SLOWDOWN):
+        cap = cfg["sediment.mu_max"] * dt_max / (dt_acoustic / MAX_VISCOUS_SLOWDOWN)
+        raise CaseError(f"sediment.mu_max = {cfg['sediment.mu_max']:g}: the viscous limit "
+                        f"0.125 h^2 rho / mu_max gives dt = {dt_max:.2g} s, over "
+                        f"{MAX_VISCOUS_SLOWDOWN:g}x below the acoustic step {dt_acoustic:.2g} s; "
+                        f"use mu_max <= {cap:.3g} Pa s at this dp, or raise dp")
     steps = max(1, math.ceil(cfg["output_interval"] / dt_max - 1e-9))
     margin = SUPPORT_MARGIN * h
     L, H = cfg["tank.length"], cfg["tank.height"]
@@ -419,4 +424,5 @@ def build(cfg):
 
 
 MIN_DT = 1e-7  # s: below this an explicit run is refused (a too-high viscosity cap)
+MAX_VISCOUS_SLOWDOWN = 100.0  # a viscosity cap may shrink dt this much below the acoustic step
 SUPPORT_MARGIN = 2.0  # neighbour-search box = tank + one kernel support (2h) on every side
