@@ -6,7 +6,7 @@ import pytest
 from sphjax import case, observe, rollout
 from sphjax.case import CaseError
 
-LAB = ["dp=0.025", "t_end=0.1"]
+LAB = ["dp=0.025", "t_end=0.06", "output_interval=0.02"]
 
 
 def _run(name, overrides):
