@@ -277,7 +277,7 @@ def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
     return cfg
 
 
-DEFAULT_CASE = "dam_break.toml"
+DEFAULT_CASE = "lab_gate.toml"  # the paper's lab case (issue 3); dam_break.toml before
 
 
 # --------------------------------------------------------------------------- build
