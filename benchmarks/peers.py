@@ -1,6 +1,6 @@
 """sphjax side by side with JAX-SPH and PySPH on the same 2D dam break, in one run.
 
-    /work/venv/bin/python benchmarks/peers.py [--repeats 3] [--t-end 0.15] [--front-budget 300]
+    python benchmarks/peers.py [--repeats 3] [--t-end 0.15] [--front-budget 300]
 
 Setup, shared by the three codes: a water column a = 1 m wide and 2a = 2 m high at the left wall
 of a 6 m x 3 m tank (sphjax's dam_break case; the peers' stock tanks are 5.366 x 2 (JAX-SPH, for
@@ -9,8 +9,8 @@ without meeting the far wall), g = 9.81, dx = 0.02 m (5,000 fluid particles), t_
 
 Each peer lives in its own virtual environment under /tmp/peers/ (created here if absent, reused
 if present); none of their code is copied into this repository. JAX-SPH is installed from a
-repository snapshot extracted to /tmp/jaxsph-src (from $JAXSPH_GIT_DIR, default the local mirror
-/work/.mirror/tumaer+jax-sph/repo, else `git clone`), PySPH from PyPI (`pip install pysph`).
+repository snapshot extracted to /tmp/jaxsph-src (from the git directory $JAXSPH_GIT_DIR if set,
+else `git clone` of github.com/tumaer/jax-sph), PySPH from PyPI (`pip install pysph`).
 
 Speed: the codes alternate, `--repeats` rounds, medians reported. Loop time excludes compilation
 (sphjax: its own figure, which leaves out the first output chunk; JAX-SPH: its `time:` print,
@@ -48,7 +48,7 @@ SPHJAX = Path(sys.executable).with_name("sphjax")
 JAXSPH_VENV = PEERS / "venv-jaxsph"
 PYSPH_VENV = PEERS / "venv-pysph"
 JAXSPH_SRC = Path("/tmp/jaxsph-src")
-JAXSPH_GIT = Path(os.environ.get("JAXSPH_GIT_DIR", "/work/.mirror/tumaer+jax-sph/repo"))
+JAXSPH_GIT = Path(os.environ.get("JAXSPH_GIT_DIR", "/nonexistent-jaxsph-git-dir"))
 PYSPH_DRIVER = PEERS / "pysph_db_driver.py"
 MM_CSV = ROOT / "sphjax/data/martin_moyce_1952/mm1952_n2eq2_a2.25in_front_table2.csv"
 
@@ -197,7 +197,7 @@ def ensure_pysph() -> str | None:
 # --------------------------------------------------------------------------- runs
 def run_sphjax(t_end, dx, out, output_interval):
     shutil.rmtree(out, ignore_errors=True)
-    cmd = [str(SPHJAX), "run", "--set", f"dp={dx}", "--set", f"t_end={t_end}",
+    cmd = [str(SPHJAX), "run", "dam_break", "--set", f"dp={dx}", "--set", f"t_end={t_end}",
            "--set", f"output_interval={output_interval}", "--out", str(out), "--quiet"]
     rc, txt, wall = sh(cmd, cwd=ROOT)
     if rc:
@@ -301,7 +301,7 @@ def front_jaxsph(data_path, dx, dt):
         if x0 is None:
             x0 = xf.min() - dx / 2
         t.append(step * dt)
-        xmax.append(xf.max() + dx / 2 - x0)
+        xmax.append(float(xf.max() + dx / 2 - x0))
     return np.array(t), np.array(xmax), (xmax[0] if xmax else None)
 
 
@@ -435,13 +435,16 @@ def main():
                     shutil.rmtree(od, ignore_errors=True)
                     pf = max(1, int(round(0.02 / s["dt"])))
                     r = run_pysph(t_run, a.dx, out_dir=od, pfreq=pf, timeout=int(3 * a.front_budget + 120))
+                    t, x, a0 = front_pysph(od, a.dx)   # files written before any crash count
                     if "error" in r:
-                        raise RuntimeError(r["error"])
-                    t, x, a0 = front_pysph(od, a.dx)
+                        log(step="front_crash", code=c, error=r["error"][-200:], last_output_t=float(t[-1]))
+                        if len(t) < 2:
+                            raise RuntimeError(r["error"])
+                        t_run = float(t[-1])           # partial: up to the crash
                     own = None
                 err, n, Tend = eq26_front(t, x, a=a0)
                 fronts[c] = dict(error=err, n_points=n, T_end=Tend, t_end=float(t[-1]),
-                                 a_initial_front=a0, partial=t_run < T_FRONT - 1e-9,
+                                 a_initial_front=float(a0), crashed="error" in r, partial=t_run < T_FRONT - 1e-9,
                                  own_summary_error=own, wall_s=time.perf_counter() - t0,
                                  t=t.tolist(), x=x.tolist())
                 log(step="front", code=c, **{k: v for k, v in fronts[c].items() if k not in ("t", "x")})
@@ -484,7 +487,7 @@ def main():
         else:
             fe = f"{100 * f['error']:.2f}"
             if f.get("partial"):
-                fe += (f" (partial: t <= {f['t_end']:.2f} s, T <= {f['T_end']:.2f}, {f['n_points']} pts; "
+                fe += (f" ({'crashed, ' if f.get('crashed') else ''}partial: t <= {f['t_end']:.2f} s, T <= {f['T_end']:.2f}, {f['n_points']} pts; "
                        f"sphjax same window {100 * f['sphjax_same_window']:.2f})"
                        if f.get("sphjax_same_window") is not None else " (partial)")
             else:

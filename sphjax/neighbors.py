@@ -12,11 +12,23 @@ Positions are shifted by `origin` before they reach jax-md so the cell-list box
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
+
+
+@functools.lru_cache(maxsize=32)
+def _neighbor_fn(box, cutoff, skin, capacity_multiplier):
+    """One jax-md neighbour function per search geometry: lists allocated from it share their
+    static update function, so a rerun (or a reallocation to a capacity seen before) reuses the
+    compiled step instead of recompiling it."""
+    displacement, _ = space.free()
+    return partition.neighbor_list(displacement, jnp.asarray(box), cutoff, dr_threshold=skin,
+                                   capacity_multiplier=capacity_multiplier,
+                                   format=partition.Dense)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,15 +42,7 @@ class NeighborSearch:
     capacity_multiplier: float = 1.25
 
     def _fn(self):
-        displacement, _ = space.free()
-        return partition.neighbor_list(
-            displacement,
-            jnp.asarray(self.box),
-            self.cutoff,
-            dr_threshold=self.skin,
-            capacity_multiplier=self.capacity_multiplier,
-            format=partition.Dense,
-        )
+        return _neighbor_fn(tuple(self.box), self.cutoff, self.skin, self.capacity_multiplier)
 
     def _shift(self, position):
         return position - jnp.asarray(self.origin, position.dtype)[None, :]
