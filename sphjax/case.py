@@ -350,9 +350,12 @@ def _block_grids(cfg):
 
 
 def _blocks(cfg):
+    """Fluid positions (Nf, 2), reference densities (Nf,) and phase codes (Nf,)."""
     grids = _block_grids(cfg)
-    rho0 = [np.full(len(g), cfg[f"{b['phase']}.rho0"]) for b, g in zip(cfg["blocks"], grids)]
-    return np.concatenate(grids), np.concatenate(rho0)
+    blocks = list(zip(cfg["blocks"], grids))
+    rho0 = [np.full(len(g), cfg[f"{b['phase']}.rho0"]) for b, g in blocks]
+    phase = [np.full(len(g), Phase[b["phase"].upper()]) for b, g in blocks]
+    return np.concatenate(grids), np.concatenate(rho0), np.concatenate(phase)
 
 
 def _hydrostatic_pressure(cfg, pos):
@@ -369,7 +372,7 @@ def _hydrostatic_pressure(cfg, pos):
 def build(cfg):
     """(Scene, Particles, Params) of a validated config."""
     dp, h = cfg["dp"], h_of(cfg)
-    fpos, frho0 = _blocks(cfg)
+    fpos, frho0, fphase = _blocks(cfg)
     wpos, wnormal = _walls(cfg)
     wphase = np.full(len(wpos), Phase.WALL)
     if cfg["gate"]:
@@ -379,8 +382,6 @@ def build(cfg):
     nf, nw = len(fpos), len(wpos)
     rho_f = eos.density(_hydrostatic_pressure(cfg, fpos), frho0, cfg["c0"])
     rho0 = np.concatenate([frho0, np.full(nw, cfg["water.rho0"])])
-    fphase = np.concatenate([np.full(len(b_), Phase[b["phase"].upper()]) for b, b_ in
-                             zip(cfg["blocks"], _block_grids(cfg))])
     phase = np.concatenate([fphase, wphase]).astype(np.int8)
     particles = Particles(
         position=np.concatenate([fpos, wpos]), velocity=np.zeros((nf + nw, 2)),
