@@ -14,7 +14,7 @@ import jax
 import numpy as np
 
 from sphjax import ensemble, rollout
-from sphjax.step import make_step
+from sphjax.step import make_step, neighbor_search
 
 
 def main():
@@ -38,10 +38,13 @@ def main():
         first += r["first_chunk_s"]
     rows.append(dict(mode="sequential, recompiling each run", wall_s=time.perf_counter() - t0,
                      compile_and_first_chunk_s=first))
+    # one step function and one neighbour list for every run: each jax-md allocation builds a
+    # new (static) cell-list function, which alone would force a recompile per run
     step = make_step(scene, particles)
+    nbrs = neighbor_search(scene).allocate(rollout.initial_state(scene, particles).position)
     t0, first = time.perf_counter(), 0.0
     for m in range(a.members):
-        r = rollout.simulate(scene, particles, member(m), progress=False, step=step)
+        r = rollout.simulate(scene, particles, member(m), progress=False, step=step, nbrs=nbrs)
         first += r["first_chunk_s"]
     rows.append(dict(mode="sequential, one compiled step", wall_s=time.perf_counter() - t0,
                      compile_and_first_chunk_s=first))
