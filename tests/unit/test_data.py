@@ -6,12 +6,12 @@ from sphjax import data
 def test_loaders_units_and_shapes():
     T, Z = data.martin_moyce_front()
     assert len(T) == 15 and Z[0] == 1.11 and np.all(np.diff(T) > 0)
-    t, x = data.rondon_loose_front()
-    assert len(t) == 10 and 0.06 < x[0] < 0.08 and x.max() < 0.3  # cm -> m
+    when, x = data.rondon_loose_front()
+    assert len(when) == 10 and 0.06 < x[0] < 0.08 and x.max() < 0.3  # cm -> m
     prof = data.rondon_loose_profiles()
     assert set(prof) == {0.66, 1.32, 2.0, 4.0} and prof[0.66][0].max() < 0.3
-    t, x = data.birnbaum_front()
-    assert len(t) > 700 and abs(x[0] - 0.2) < 0.03 and x.max() < 0.8  # from the back wall
+    when, x = data.birnbaum_front()
+    assert len(when) > 700 and abs(x[0] - 0.2) < 0.03 and x.max() < 0.8  # from the back wall
 
 
 def test_front_error_is_eq26():
