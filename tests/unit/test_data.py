@@ -11,7 +11,7 @@ def test_loaders_units_and_shapes():
     prof = data.rondon_loose_profiles()
     assert set(prof) == {0.66, 1.32, 2.0, 4.0} and prof[0.66][0].max() < 0.3
     when, x = data.birnbaum_front()
-    assert len(when) > 700 and abs(x[0] - 0.2) < 0.03 and x.max() < 0.8  # from the back wall
+    assert len(when) > 700 and abs(x[0] - 0.2) < 0.03 and x.max() < 0.8  # measured from x = 0
 
 
 def test_front_error_is_eq26():
