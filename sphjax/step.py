@@ -40,8 +40,10 @@ def make_boundary_motion(scene, particles):
     return motion
 
 
-def make_rates(scene, particles):
-    """rates(y, t, params, idx) for y = (position, velocity, density) of the fluid rows."""
+def make_rates(scene, particles, boundary_motion=None):
+    """rates(y, t, params, idx) for y = (position, velocity, density) of the fluid rows.
+
+    boundary_motion: the scene's `make_boundary_motion` (built here when not given)."""
     nf, h, dp = scene.n_fluid, scene.h, scene.dp
     dtype = jnp.dtype(scene.precision)
     mass = jnp.asarray(particles.mass, dtype)
@@ -49,7 +51,7 @@ def make_rates(scene, particles):
     normal = jnp.asarray(particles.normal, dtype)
     two_sided = jnp.asarray(particles.phase == Phase.GATE) if scene.gate else None
     sediment = jnp.asarray(particles.phase[:nf] == Phase.SEDIMENT)
-    boundary_motion = make_boundary_motion(scene, particles)
+    boundary_motion = boundary_motion or make_boundary_motion(scene, particles)
     wall_rho = rho0[nf:]
     cont = CONTINUITY[scene.continuity]
     press = PRESSURE[scene.pressure]
@@ -110,8 +112,8 @@ def make_step(scene, particles):
     non-finite, faster than c0, or its density left [0.5, 1.5] rho0; first_bad () its index.
     """
     nf, dt = scene.n_fluid, scene.dt
-    rates = make_rates(scene, particles)
     boundary_motion = make_boundary_motion(scene, particles)
+    rates = make_rates(scene, particles, boundary_motion)
     search = neighbor_search(scene)
     rho0_f = jnp.asarray(particles.rho0[:nf], jnp.dtype(scene.precision))
 
