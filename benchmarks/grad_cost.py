@@ -8,10 +8,9 @@ compiled programs (temporary buffers), per step. Prints JSON and a Markdown row;
 """
 import argparse
 import json
-import time
 
 import jax
-import numpy as np
+from _common import time_call
 
 
 def main():
@@ -35,18 +34,7 @@ def main():
     fwd = jax.jit(lambda z: fit._cost_aux(z)[0])
     vg = fit._vg
 
-    def timed(f):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(z))
-        first = time.perf_counter() - t0
-        runs = []
-        for _ in range(a.repeats):
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(z))
-            runs.append(time.perf_counter() - t0)
-        return first, float(np.median(runs))
-
-    (c_f, t_f), (c_g, t_g) = timed(fwd), timed(vg)
+    (c_f, t_f), (c_g, t_g) = (time_call(f, z, repeats=a.repeats) for f in (fwd, vg))
     mem = lambda f: f.lower(z).compile().memory_analysis()
     mf, mg = mem(fwd), mem(vg)
     steps = fit.model.n_frames * fit.scene.steps_per_frame

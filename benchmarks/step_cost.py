@@ -6,11 +6,8 @@ the two-phase lab step, and the lab step with every option on (all physics terms
 Prints JSON lines and a Markdown table (medians of 3). Asserts nothing.
 """
 import argparse
-import json
-import time
-
 import jax
-import numpy as np
+from _common import emit, print_rows, time_call
 
 from sphjax import case, rollout
 from sphjax.step import make_step, neighbor_search
@@ -34,24 +31,16 @@ def main():
         state = rollout.initial_state(scene, particles)
         nbrs = neighbor_search(scene).allocate(state.position)
         run = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, a.steps)[0])
-        jax.block_until_ready(run(state, params, nbrs))
-        times = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            jax.block_until_ready(run(state, params, nbrs))
-            times.append(time.perf_counter() - t0)
-        t = float(np.median(times))
+        _, t = time_call(run, state, params, nbrs)
         row = dict(setup=label, n_fluid=scene.n_fluid, capacity=int(nbrs.idx.shape[1]),
                    us_per_particle_step=1e6 * t / (a.steps * scene.n_fluid),
                    particle_steps_per_s=a.steps * scene.n_fluid / t)
         rows.append(row)
-        print(json.dumps(row))
-    print("\n| setup | fluid particles | neighbour capacity | us per particle-step | particle-steps/s |")
-    print("|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['setup']} | {r['n_fluid']} | {r['capacity']} | {r['us_per_particle_step']:.2f} | "
-              f"{r['particle_steps_per_s']:.3g} |")
-
+        emit(row)
+    print_rows(rows, [("setup", lambda r: r["setup"]), ("fluid particles", lambda r: str(r["n_fluid"])),
+                      ("neighbour capacity", lambda r: str(r["capacity"])),
+                      ("us per particle-step", lambda r: f"{r['us_per_particle_step']:.2f}"),
+                      ("particle-steps/s", lambda r: f"{r['particle_steps_per_s']:.3g}")])
 
 if __name__ == "__main__":
     main()

@@ -7,12 +7,9 @@ compile time and XLA's temporary-memory figure.
 Prints JSON lines and a Markdown table (median of 3 timed calls); asserts nothing.
 """
 import argparse
-import json
-import time
-
 import jax
 import jax.numpy as jnp
-import numpy as np
+from _common import emit, print_rows, time_call
 
 
 def measure(dp, steps, precision, grad):
@@ -34,15 +31,8 @@ def measure(dp, steps, precision, grad):
 
     f = jax.jit(jax.value_and_grad(ek) if grad else ek)
     x = params.alpha
-    t0 = time.perf_counter()
-    jax.block_until_ready(f(x))
-    compile_s = time.perf_counter() - t0
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(x))
-        times.append(time.perf_counter() - t0)
-    t = float(np.median(times))
+    first, t = time_call(f, x)
+    compile_s = first
     mem = f.lower(x).compile().memory_analysis()
     return dict(dp=dp, n_fluid=nf, n_total=scene.n_total, precision=precision,
                 mode="value_and_grad" if grad else "forward", steps=steps,
@@ -65,13 +55,12 @@ def main():
                     continue
                 r = measure(dp, a.steps, precision, grad)
                 rows.append(r)
-                print(json.dumps(r), flush=True)
-    print("\n| fluid particles | precision | mode | particle-steps/s | compile (s) | temp memory (MB) |")
-    print("|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['n_fluid']} | {r['precision']} | {r['mode']} | {r['particle_steps_per_s']:.3g} | "
-              f"{r['compile_s']:.1f} | {r['temp_MB'] if r['temp_MB'] is None else round(r['temp_MB'])} |")
-
+                emit(r)
+    print_rows(rows, [("fluid particles", lambda r: str(r["n_fluid"])), ("precision", lambda r: r["precision"]),
+                      ("mode", lambda r: r["mode"]),
+                      ("particle-steps/s", lambda r: f"{r['particle_steps_per_s']:.3g}"),
+                      ("compile (s)", lambda r: f"{r['compile_s']:.1f}"),
+                      ("temp memory (MB)", lambda r: "?" if r["temp_MB"] is None else str(round(r["temp_MB"])))])
 
 if __name__ == "__main__":
     main()
