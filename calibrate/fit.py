@@ -2,8 +2,10 @@
 Levenberg-Marquardt (residual Jacobian by jax.jacfwd) or Adam (jax.value_and_grad), with the
 Gauss-Newton covariance at the optimum and a loss landscape.
 
-Transform: p = lo (hi / lo)^sigmoid(z), so every p stays inside [lo, hi] (default
-[p0 / 100, 100 p0]) and z is unconstrained. Residuals: `eq26` r_i = w_i (pred_i - obs_i) / |obs_i|
+Parameters are fitted in log-space, z = log p, and every step is projected back into the box
+[log lo, log hi] (default bounds [p0 / 100, 100 p0]). (A sigmoid map onto the box was tried
+first: a fit that touches a bound stays there, because the map's derivative vanishes; measured
+on the twin experiment, mu_B stuck at its lower bound from 1/3 of the truth.) Residuals: `eq26` r_i = w_i (pred_i - obs_i) / |obs_i|
 (the reported error is sqrt(mean r^2), eq. 26 for unit weights), `lsq` r_i = w_i (pred_i - obs_i).
 """
 from __future__ import annotations
@@ -20,6 +22,9 @@ from sphjax.ensemble import PARAM_KEYS
 
 from . import optim
 from .model import ForwardModel
+
+
+MAX_REJECTED = 5  # LM stops after this many rejected trial steps in a row (damping x 2^15)
 
 
 class FitError(RuntimeError):
@@ -55,12 +60,14 @@ class Fit:
 
     # parameter transform -------------------------------------------------------------
     def to_params(self, z):
-        return jnp.exp(self.lo + (self.hi - self.lo) * jax.nn.sigmoid(z))
+        return jnp.exp(z)
+
+    def project(self, z):
+        """z clipped into the bounds' box (log-space)."""
+        return jnp.clip(z, self.lo, self.hi)
 
     def to_z(self, p):
-        u = (jnp.log(jnp.asarray(p, self.lo.dtype)) - self.lo) / (self.hi - self.lo)
-        u = jnp.clip(u, 1e-6, 1 - 1e-6)
-        return jnp.log(u) - jnp.log1p(-u)
+        return self.project(jnp.log(jnp.asarray(p, self.lo.dtype)))
 
     def _residuals(self, z):
         self.traces += 1
@@ -95,21 +102,27 @@ class Fit:
                       [float(getattr(self.params, f)) for f in self.fields])
         hist = []
         t0 = time.perf_counter()
-        n_grad = 0
+        n_grad = n_fwd = 0
         if method == "lm":
-            init, update = optim.levenberg_marquardt()
+            init, update = optim.levenberg_marquardt(project=self.project)
         elif method == "adam":
-            init, update = optim.adam(lr=lr)
+            init, update = optim.adam(lr=lr, project=self.project)
         else:
             raise CaseError(f"--method {method!r}: expected 'lm' or 'adam'")
         state = init(z)
+        J = None  # LM: the Jacobian at z, kept while trial steps are rejected
+        rejected = 0
         for it in range(iters):
             if method == "lm":
-                J, (r, (pred, aux)) = self._jac(z)
-                self._check(aux, "fit")
-                n_grad += 1
+                if J is None:
+                    J, (r, (pred, aux)) = self._jac(z)
+                    self._check(aux, "fit")
+                    n_grad += 1
                 grad = J.T @ r
                 z_new, state, accepted = update(r, J, state, z, self._cost)
+                n_fwd += 1
+                if bool(accepted):
+                    J = None
             else:
                 (cost, (pred, aux)), grad = self._vg(z)
                 self._check(aux, "fit")
@@ -127,19 +140,22 @@ class Fit:
             z = z_new
             if accepted and step < tol:
                 break
+            rejected = 0 if accepted else rejected + 1
+            if rejected >= MAX_REJECTED:
+                break  # no step, however short, lowers the cost: a minimum (to rounding)
         J, (r, (pred, aux)) = self._jac(z)
         self._check(aux, "fit")
         unc = self.uncertainty(z, r, J)
         return dict(names=self.names, method=method, initial=hist[0]["params"] if hist else None,
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad + 1,
+                    forward_evaluations=n_fwd,
                     predictions=[float(v) for v in pred], **unc)
 
     def uncertainty(self, z, r, J):
         """Gauss-Newton covariance sigma^2 (J^T J)^-1 in parameter space (delta method)."""
         p = self.to_params(z)
-        u = jax.nn.sigmoid(z)
-        dpdz = p * (self.hi - self.lo) * u * (1 - u)
+        dpdz = p
         Jp = J / dpdz[None, :]
         n, k = J.shape
         sigma2 = float(r @ r) / max(n - k, 1)

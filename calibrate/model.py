@@ -20,14 +20,14 @@ from sphjax.step import make_step, neighbor_search
 from .observations import NEEDS_X
 
 
-def interpolation_matrix(t_obs, frame_times):
-    """(n_obs, n_frames) weights of linear interpolation in time."""
-    w = np.zeros((len(t_obs), len(frame_times)))
-    for i, t in enumerate(t_obs):
-        k = int(np.clip(np.searchsorted(frame_times, t) - 1, 0, len(frame_times) - 2))
-        a = (t - frame_times[k]) / (frame_times[k + 1] - frame_times[k])
-        w[i, k], w[i, k + 1] = 1.0 - a, a
-    return w
+def interpolation(t_obs, frame_times):
+    """Linear interpolation in time: frame k (n_obs,) and weight a of frame k + 1, so that
+    value(t) = (1 - a) series[k] + a series[k + 1]. (Gathered, not a dense weight matrix: a
+    frame no observation uses cannot contaminate the others, even when it holds a NaN.)"""
+    t_obs = np.asarray(t_obs, float)
+    k = np.clip(np.searchsorted(frame_times, t_obs) - 1, 0, len(frame_times) - 2)
+    a = (t_obs - frame_times[k]) / (frame_times[k + 1] - frame_times[k])
+    return k, a
 
 
 class ForwardModel:
@@ -48,10 +48,11 @@ class ForwardModel:
         extra = int(math.ceil(self.nbrs0.idx.shape[1] * (capacity_multiplier - 1.0)))
         self.nbrs0 = search.allocate(self.state0.position, extra_capacity=extra)
         frame_dt = scene.steps_per_frame * scene.dt
-        self.n_frames = int(math.ceil(obs.t.max() / frame_dt - 1e-9)) + 1
+        self.n_frames = max(1, int(math.ceil(obs.t.max() / frame_dt - 1e-9)))
         frame_times = frame_dt * np.arange(self.n_frames + 1)
         self.window_frames = max(1, round(window / frame_dt)) if window else 0
-        self.W = jnp.asarray(interpolation_matrix(obs.t, frame_times), dtype)
+        k, a = interpolation(obs.t, frame_times)
+        self.k0, self.a1 = jnp.asarray(k), jnp.asarray(a, dtype)
         stations = sorted({float(x) for q, x in zip(obs.quantity, obs.x) if q in NEEDS_X})
         self.stations = jnp.asarray(stations if stations else [0.0], dtype)
         col = {s: i for i, s in enumerate(stations)}
@@ -94,5 +95,6 @@ class ForwardModel:
         (st, nb), (series, bad) = jax.lax.scan(frame, (self.state0, self.nbrs0),
                                                jnp.arange(self.n_frames))
         series = jnp.concatenate([self.observables(self.state0)[None], series])  # (F+1, C)
-        pred = jnp.sum(self.W * series[:, self.column].T, axis=1)
+        col = jnp.asarray(self.column)
+        pred = (1 - self.a1) * series[self.k0, col] + self.a1 * series[self.k0 + 1, col]
         return pred, dict(overflow=nb.did_buffer_overflow, unstable=jnp.any(bad))

@@ -17,8 +17,14 @@ class AdamState(NamedTuple):
     v: jnp.ndarray
 
 
-def adam(lr: float = 0.1, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8):
-    """init(z) -> state; update(grad, state, z) -> (z_new, state)."""
+def _identity(z):
+    return z
+
+
+def adam(lr: float = 0.1, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8,
+         project=_identity):
+    """init(z) -> state; update(grad, state, z) -> (z_new, state). project(z) maps a step back
+    into the feasible set (e.g. a box of bounds)."""
 
     def init(z):
         return AdamState(jnp.zeros((), jnp.int32), jnp.zeros_like(z), jnp.zeros_like(z))
@@ -28,7 +34,7 @@ def adam(lr: float = 0.1, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8)
         m = b1 * state.m + (1 - b1) * grad
         v = b2 * state.v + (1 - b2) * grad * grad
         mhat, vhat = m / (1 - b1**k), v / (1 - b2**k)
-        return z - lr * mhat / (jnp.sqrt(vhat) + eps), AdamState(k, m, v)
+        return project(z - lr * mhat / (jnp.sqrt(vhat) + eps)), AdamState(k, m, v)
 
     return init, update
 
@@ -38,11 +44,12 @@ class LMState(NamedTuple):
     nu: jnp.ndarray
 
 
-def levenberg_marquardt(damping: float = 1e-2):
+def levenberg_marquardt(damping: float = 1e-2, project=_identity):
     """init(z) -> state; update(r, J, state, z, cost_fn) -> (z_new, state, accepted).
 
     r (n,) residuals and J (n, p) their Jacobian at z; cost_fn(z) -> 0.5 |r(z)|^2 evaluates a
-    trial step (a forward run, no derivatives)."""
+    trial step (a forward run, no derivatives). project(z): as for adam; the trial step is
+    projected, and its predicted decrease taken along the projected step."""
 
     def init(z):
         return LMState(jnp.asarray(damping, z.dtype), jnp.asarray(2.0, z.dtype))
@@ -50,7 +57,7 @@ def levenberg_marquardt(damping: float = 1e-2):
     def update(r, J, state, z, cost_fn):
         jtj, g = J.T @ J, J.T @ r
         a = jtj + state.damping * jnp.diag(jnp.diag(jtj) + 1e-12)
-        dz = -jnp.linalg.solve(a, g)
+        dz = project(z - jnp.linalg.solve(a, g)) - z
         cost0, cost1 = 0.5 * r @ r, cost_fn(z + dz)
         predicted = -(g @ dz + 0.5 * dz @ jtj @ dz)
         rho = (cost0 - cost1) / jnp.maximum(predicted, 1e-30)

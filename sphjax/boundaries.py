@@ -15,12 +15,13 @@ import jax.numpy as jnp
 from . import kernels
 
 Q_MIN = 0.01
+EPS_SUPPORT = 1e-6  # of the kernel's peak W(0), see wall_pressure
 
 
 def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
     """Pressure of each boundary particle b, Pa, (Nb,): Adami, Hu & Adams (2012), eq. 27,
     the kernel average of its fluid neighbours plus the hydrostatic correction (static walls),
-      p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / sum_f W_bf)   (0 with no fluid near).
+      p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / (sum_f W_bf + 1e-6 W(0)))  (0 with no fluid near).
     sphjax's addition to the paper's walls, see `wall_support`."""
     n = position.shape[0]
     jb = idx[n_fluid:]
@@ -30,10 +31,14 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
     q = jnp.sqrt(jnp.sum(r * r, axis=-1)) / h
     w = jnp.where(fluid, kernels.w(q, h), 0.0)
     num = jnp.sum(w * (p[jc] - rho[jc] * gravity * r[..., 1]), axis=1)
-    den = jnp.sum(w, axis=1)
+    # EPS_SUPPORT W(0) in the denominator fades p_b to 0 as the last fluid neighbour leaves the
+    # support (relative bias 1e-6 otherwise). A bare num / den has the derivative num / den^2,
+    # which overflows float32 when one neighbour sits at the support's edge (den ~ 1e-20):
+    # measured as NaN Jacobians of the lab case's calibration in float32.
+    den = jnp.sum(w, axis=1) + EPS_SUPPORT * kernels.alpha_d(h)
     # Clamped at 0: above a free surface the hydrostatic term turns negative and the wall would
     # suck fluid up along itself (measured: unstable within 0.1 s in the still tank).
-    return jnp.where(den > 0, jnp.maximum(num / jnp.where(den > 0, den, 1.0), 0.0), 0.0)
+    return jnp.maximum(num / den, 0.0)
 
 
 def wall_continuity(pairs, f):

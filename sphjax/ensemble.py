@@ -104,7 +104,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     """
     n_b = int(jax.tree.leaves(params)[0].shape[0])
     mesh = mesh or ensemble_mesh(n_b)
-    step = make_step(scene, particles)
+    step = make_step(scene, particles, axis_name="ensemble")
     search = neighbor_search(scene)
 
     @jax.jit
@@ -112,7 +112,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
         def one(s, p, nb):
             (s, nb, rep), _ = scan_steps(step, s, p, nb, scene.steps_per_frame)
             return s, nb, rep
-        return jax.vmap(one)(states, ps, nbrs)
+        return jax.vmap(one, axis_name="ensemble")(states, ps, nbrs)
 
     state0 = initial_state(scene, particles)
     states = shard(_stack(state0, n_b), mesh)

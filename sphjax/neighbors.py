@@ -60,9 +60,23 @@ class NeighborSearch:
             nbrs = self._fn().allocate(self._shift(position), extra_capacity=extra)
         return nbrs
 
-    def update(self, position, nbrs):
+    def update(self, position, nbrs, axis_name=None):
+        """Rebuild when some particle moved more than skin/2 since the last build.
+
+        axis_name: the vmap axis of an ensemble. jax-md's per-list `lax.cond` becomes a select
+        under vmap, which rebuilds every step (measured: 2x the cost of a step); here the
+        decision is taken once for the whole batch (any member past skin/2 rebuilds all), so the
+        cond stays a cond."""
         with jax.numpy_rank_promotion("allow"):
-            return nbrs.update(self._shift(position))
+            r = self._shift(position)
+            if axis_name is None:
+                return nbrs.update(r)
+            moved = jnp.max(jnp.sum((r - nbrs.reference_position) ** 2, axis=-1))
+            rebuild = jax.lax.pmax(moved, axis_name) > (0.5 * self.skin) ** 2
+            # A reference position far away makes jax-md's own check pass in every member.
+            force = lambda nb: dataclasses.replace(
+                nb, reference_position=r + 2.0 * self.cutoff).update(r)
+            return jax.lax.cond(rebuild, force, lambda nb: nb, nbrs)
 
 
 def overflowed(nbrs) -> bool:

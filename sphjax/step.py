@@ -105,8 +105,11 @@ def make_rates(scene, particles, boundary_motion=None):
     return rates
 
 
-def make_step(scene, particles):
+def make_step(scene, particles, *, axis_name=None):
     """Pure step: (State, Params, NeighborList) -> (State, NeighborList, diag).
+
+    axis_name: set when the step runs under `jax.vmap(..., axis_name=axis_name)` (ensembles):
+    the neighbour lists of the batch are then rebuilt together (NeighborSearch.update).
 
     diag: dt_bound () the stable step of eq. 19-21 at t^n; bad () bool, some fluid particle is
     non-finite, faster than c0, or its density left [0.5, 1.5] rho0; first_bad () its index.
@@ -118,7 +121,7 @@ def make_step(scene, particles):
     rho0_f = jnp.asarray(particles.rho0[:nf], jnp.dtype(scene.precision))
 
     def step(state: State, params, nbrs):
-        nbrs = search.update(state.position, nbrs)
+        nbrs = search.update(state.position, nbrs, axis_name)
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
         y, aux = integrate.predictor_corrector(
             lambda yy, t: rates(yy, t, params, nbrs.idx), y, state.time, dt)

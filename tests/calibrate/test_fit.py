@@ -28,19 +28,17 @@ def test_optimisers_on_a_quadratic_and_rosenbrock_residuals():
     np.testing.assert_allclose(z, [1.0, 1.0], atol=1e-6)
 
 
-def test_twin_one_parameter_recovers_truth_without_retrace(x64):
+def test_twin_two_parameters_recovers_truth_without_retrace(x64):
+    """The twin experiment, small: both Bingham-Cross parameters from 3x the truth."""
     cfg = case.load("lab_gate", ["dp=0.025", "t_end=0.12", f"sediment.mu_max={CAP}",
                                  'precision="float64"'])
     obs = synthetic(cfg, truth=TRUTH)
-    # fit tau_B alone (mu_B at its true value), from 3x the truth
-    cfg_fixed = case.load("lab_gate", ["dp=0.025", "t_end=0.12", f"sediment.mu_max={CAP}",
-                                       'precision="float64"', f"sediment.mu_B={TRUTH['sediment.mu_B']}"])
-    fit = Fit(cfg_fixed, obs, ["sediment.tau_B"], bounds=[BOUNDS[1]])
+    truth = np.array(list(TRUTH.values()))
+    fit = Fit(cfg, obs, list(TRUTH), bounds=BOUNDS)
     traces = []
-    res = fit.run(method="lm", iters=10, p_init=[3 * TRUTH["sediment.tau_B"]],
-                  log=lambda s: traces.append(fit.traces))
-    assert abs(res["fitted"][0] / TRUTH["sediment.tau_B"] - 1) < 0.02, res["fitted"]
-    assert res["history"][-1]["error"] < 0.1 * res["history"][0]["error"]
+    res = fit.run(method="lm", iters=15, p_init=3 * truth, log=lambda s: traces.append(fit.traces))
+    np.testing.assert_allclose(res["fitted"], truth, rtol=0.02)
+    assert res["history"][-1]["error"] < 0.01 * res["history"][0]["error"]
     # one compiled Jacobian (and one trial-cost function) serve every iteration
     assert traces[0] == traces[-1] == 2, traces
-    assert np.isfinite(res["standard_errors"][0])
+    assert np.all(np.isfinite(res["standard_errors"])) and abs(res["correlation"][0][1]) < 1
