@@ -23,7 +23,7 @@ def main():
     ap.add_argument("--dp", type=float, default=0.014)
     ap.add_argument("--t-end", type=float, default=0.3)
     a = ap.parse_args()
-    cfgs, keys, grid = ensemble.members("cases/lab_gate.toml", [f"dp={a.dp}", f"t_end={a.t_end}"],
+    cfgs, keys, grid = ensemble.members("lab_gate", [f"dp={a.dp}", f"t_end={a.t_end}"],
                                         [("gate.speed", list(np.linspace(0.2, 1.2, a.members)))])
     scene, particles, params = ensemble.batch(cfgs)
     rows = []

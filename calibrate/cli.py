@@ -17,13 +17,42 @@ def add_parser(sub):
     c.add_argument("--params", default="sediment.mu_B,sediment.tau_B")
     c.add_argument("--method", default="lm", choices=("lm", "adam"))
     c.add_argument("--iters", type=int, default=15)
+    c.add_argument("--jacobian", default="ad", choices=("ad", "fd"),
+                   help="LM Jacobian: autodiff (jacfwd) or central differences (chaotic rollouts)")
     c.add_argument("--loss", default="eq26", choices=("eq26", "lsq"))
     c.add_argument("--lr", type=float, default=0.1, help="Adam step in log-space")
     c.add_argument("--window", type=float, default=None, help="truncate gradients every T s")
     c.add_argument("--landscape", type=int, default=0, help="N x N grid of the first two params")
+    c.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI",
+                   help="box for one fitted parameter (default: [value / 100, 100 value])")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     c.add_argument("--out", default=None)
     c.set_defaults(func=main)
+
+
+def parse_bounds(specs, names, cfg):
+    """--bounds KEY=LO:HI (repeatable) -> [[lo, hi]] per fitted name; None when none given."""
+    if not specs:
+        return None
+    given = {}
+    for spec in specs:
+        key, _, text = spec.partition("=")
+        key = key.strip()
+        if key not in names:
+            raise CaseError(f"--bounds {spec!r}: {key!r} is not a fitted parameter "
+                            f"(--params {','.join(names)})")
+        try:
+            lo, hi = (float(v) for v in text.split(":"))
+            if not 0 < lo < hi:
+                raise ValueError
+        except ValueError:
+            raise CaseError(f"--bounds {spec!r}: expected KEY=LO:HI with 0 < LO < HI") from None
+        given[key] = [lo, hi]
+    out = []
+    for n in names:
+        v = float(cfg[n])
+        out.append(given.get(n, [v / 100, v * 100]))
+    return out
 
 
 def main(args) -> int:
@@ -34,8 +63,9 @@ def main(args) -> int:
     from . import observations, plots
     from .fit import Fit
 
-    # float64 unless asked otherwise: a float32 forward-mode Jacobian through a 2 s rollout went
-    # NaN on the Birnbaum case where float64 (and float32 reverse mode) stayed finite
+    # float64 unless asked otherwise (--set precision="float32" is ~2x faster): a derivative
+    # through tens of thousands of steps keeps more digits. (Float32 Jacobians were once NaN;
+    # the cause, the wall pressure's num/den^2, is fixed: sphjax/boundaries.py.)
     sets = list(args.set)
     if not any(s.split("=", 1)[0].strip() == "precision" for s in sets):
         sets.append('precision="float64"')
@@ -47,12 +77,13 @@ def main(args) -> int:
     else:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
     names = [n.strip() for n in args.params.split(",") if n.strip()]
+    bounds = parse_bounds(args.bounds, names, cfg)
+    fit = Fit(cfg, obs, names, loss=args.loss, window=args.window, bounds=bounds)
     out = Path(args.out or f"runs/{cfg['name']}_calibration")
     out.mkdir(parents=True, exist_ok=True)
-    fit = Fit(cfg, obs, names, loss=args.loss, window=args.window)
     print(f"calibrating {', '.join(names)} of {cfg['name']} ({fit.scene.n_fluid} particles) on "
           f"{len(obs)} observations, {args.method}", file=sys.stderr)
-    res = fit.run(method=args.method, iters=args.iters, lr=args.lr,
+    res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=args.jacobian,
                   log=lambda s: print(s, file=sys.stderr, flush=True))
     if args.landscape:
         g0, g1, err = fit.landscape(res["fitted"], n=args.landscape)

@@ -24,6 +24,7 @@ from . import optim
 from .model import ForwardModel
 
 
+FD_STEP = 0.05  # log-space step of the finite-difference Jacobian (5 %)
 MAX_REJECTED = 5  # LM stops after this many rejected trial steps in a row (damping x 2^15)
 
 
@@ -97,7 +98,21 @@ class Fit:
             raise FitError(f"the rollout went unstable during the {what}: narrow the bounds")
 
     # the fit ---------------------------------------------------------------------------
-    def run(self, *, method="lm", iters=20, p_init=None, lr=0.1, tol=1e-6, log=print):
+    def _jac_fd(self, z, step=FD_STEP):
+        """Central finite-difference Jacobian in log-space (2 k + 1 forward runs): for rollouts
+        whose exact derivative is dominated by chaos (measured on the Rondon collapse over 0.7 s:
+        d cost / d log tau_B = +171 by jacfwd, -103 by a 1 % difference, -72 by 10 %), a
+        difference over a finite step follows the cost's trend instead of its roughness."""
+        r, aux = self._res(z)
+        cols = []
+        for k in range(z.shape[0]):
+            e = jnp.zeros_like(z).at[k].set(step)
+            cols.append((self._res(z + e)[0] - self._res(z - e)[0]) / (2 * step))
+        return jnp.stack(cols, axis=1), (r, aux)
+
+    def run(self, *, method="lm", iters=20, p_init=None, lr=0.1, tol=1e-6, log=print,
+            jacobian="ad"):
+        """jacobian (LM only): "ad" (jax.jacfwd through the rollout) or "fd" (_jac_fd)."""
         z = self.to_z(p_init if p_init is not None else
                       [float(getattr(self.params, f)) for f in self.fields])
         hist = []
@@ -109,13 +124,16 @@ class Fit:
             init, update = optim.adam(lr=lr, project=self.project)
         else:
             raise CaseError(f"--method {method!r}: expected 'lm' or 'adam'")
+        if jacobian not in ("ad", "fd"):
+            raise CaseError(f"--jacobian {jacobian!r}: expected 'ad' or 'fd'")
+        jac = self._jac if jacobian == "ad" else self._jac_fd
         state = init(z)
         J = None  # LM: the Jacobian at z, kept while trial steps are rejected
         rejected = 0
         for it in range(iters):
             if method == "lm":
                 if J is None:
-                    J, (r, (pred, aux)) = self._jac(z)
+                    J, (r, (pred, aux)) = jac(z)
                     self._check(aux, "fit")
                     n_grad += 1
                 grad = J.T @ r
@@ -143,10 +161,10 @@ class Fit:
             rejected = 0 if accepted else rejected + 1
             if rejected >= MAX_REJECTED:
                 break  # no step, however short, lowers the cost: a minimum (to rounding)
-        J, (r, (pred, aux)) = self._jac(z)
+        J, (r, (pred, aux)) = jac(z)
         self._check(aux, "fit")
         unc = self.uncertainty(z, r, J)
-        return dict(names=self.names, method=method, initial=hist[0]["params"] if hist else None,
+        return dict(names=self.names, method=method, jacobian=jacobian, initial=hist[0]["params"] if hist else None,
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad + 1,
                     forward_evaluations=n_fwd,

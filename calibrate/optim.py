@@ -44,12 +44,15 @@ class LMState(NamedTuple):
     nu: jnp.ndarray
 
 
-def levenberg_marquardt(damping: float = 1e-2, project=_identity):
+def levenberg_marquardt(damping: float = 1e-2, project=_identity, max_step: float = 1.0):
     """init(z) -> state; update(r, J, state, z, cost_fn) -> (z_new, state, accepted).
 
     r (n,) residuals and J (n, p) their Jacobian at z; cost_fn(z) -> 0.5 |r(z)|^2 evaluates a
     trial step (a forward run, no derivatives). project(z): as for adam; the trial step is
-    projected, and its predicted decrease taken along the projected step."""
+    projected, and its predicted decrease taken along the projected step. max_step: the trial
+    step is shortened to at most this in every component (in log-space: a factor e^max_step), a
+    trust region against Gauss-Newton steps that overshoot on a strongly non-linear rollout
+    (measured: the Rondon fit's first steps were rejected until the damping had grown 300x)."""
 
     def init(z):
         return LMState(jnp.asarray(damping, z.dtype), jnp.asarray(2.0, z.dtype))
@@ -57,7 +60,9 @@ def levenberg_marquardt(damping: float = 1e-2, project=_identity):
     def update(r, J, state, z, cost_fn):
         jtj, g = J.T @ J, J.T @ r
         a = jtj + state.damping * jnp.diag(jnp.diag(jtj) + 1e-12)
-        dz = project(z - jnp.linalg.solve(a, g)) - z
+        dz = -jnp.linalg.solve(a, g)
+        dz = dz * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(dz)), 1e-30))
+        dz = project(z + dz) - z
         cost0, cost1 = 0.5 * r @ r, cost_fn(z + dz)
         predicted = -(g @ dz + 0.5 * dz @ jtj @ dz)
         rho = (cost0 - cost1) / jnp.maximum(predicted, 1e-30)

@@ -1,0 +1,20 @@
+"""`sphjax calibrate` refuses bad --bounds with one line naming the key and value, writing nothing."""
+import pytest
+
+from sphjax.cli import main
+
+
+@pytest.mark.parametrize("bounds, message", [
+    ("sediment.K=1:2", "error: --bounds 'sediment.K=1:2': 'sediment.K' is not a fitted parameter "
+                       "(--params sediment.mu_B,sediment.tau_B)"),
+    ("sediment.tau_B=5:1", "error: --bounds 'sediment.tau_B=5:1': expected KEY=LO:HI with 0 < LO < HI"),
+    ("sediment.tau_B=x", "error: --bounds 'sediment.tau_B=x': expected KEY=LO:HI with 0 < LO < HI"),
+])
+def test_bad_bounds_one_line_error(bounds, message, capsys, tmp_path):
+    out = tmp_path / "fit"
+    argv = ["calibrate", "rondon_loose", "--data", "rondon_loose", "--bounds", bounds,
+            "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == message and not any("Traceback" in e for e in err)
+    assert not out.exists()
