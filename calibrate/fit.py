@@ -161,12 +161,15 @@ class Fit:
             rejected = 0 if accepted else rejected + 1
             if rejected >= MAX_REJECTED:
                 break  # no step, however short, lowers the cost: a minimum (to rounding)
-        J, (r, (pred, aux)) = jac(z)
-        self._check(aux, "fit")
+        if J is None:  # (LM after a rejected step still holds the Jacobian at z)
+            J, (r, (pred, aux)) = jac(z)
+            self._check(aux, "fit")
+            n_grad += 1
         unc = self.uncertainty(z, r, J)
-        return dict(names=self.names, method=method, jacobian=jacobian, initial=hist[0]["params"] if hist else None,
+        return dict(names=self.names, method=method, jacobian=jacobian,
+                    initial=hist[0]["params"] if hist else None,
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
-                    history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad + 1,
+                    history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
                     forward_evaluations=n_fwd,
                     predictions=[float(v) for v in pred], **unc)
 
