@@ -30,10 +30,8 @@ def add_parser(sub):
     c.set_defaults(func=main)
 
 
-def parse_bounds(specs, names, cfg):
-    """--bounds KEY=LO:HI (repeatable) -> [[lo, hi]] per fitted name; None when none given."""
-    if not specs:
-        return None
+def parse_bounds(specs, names):
+    """--bounds KEY=LO:HI (repeatable) -> {key: [lo, hi]} (Fit gives the others its default)."""
     given = {}
     for spec in specs:
         key, _, text = spec.partition("=")
@@ -48,11 +46,7 @@ def parse_bounds(specs, names, cfg):
         except ValueError:
             raise CaseError(f"--bounds {spec!r}: expected KEY=LO:HI with 0 < LO < HI") from None
         given[key] = [lo, hi]
-    out = []
-    for n in names:
-        v = float(cfg[n])
-        out.append(given.get(n, [v / 100, v * 100]))
-    return out
+    return given
 
 
 def main(args) -> int:
@@ -77,7 +71,7 @@ def main(args) -> int:
     else:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
     names = [n.strip() for n in args.params.split(",") if n.strip()]
-    bounds = parse_bounds(args.bounds, names, cfg)
+    bounds = parse_bounds(args.bounds, names)
     fit = Fit(cfg, obs, names, loss=args.loss, window=args.window, bounds=bounds)
     out = Path(args.out or f"runs/{cfg['name']}_calibration")
     out.mkdir(parents=True, exist_ok=True)

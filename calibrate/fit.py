@@ -46,7 +46,11 @@ class Fit:
         self.fields = [PARAM_KEYS[n] for n in names]
         dtype = jnp.dtype(self.scene.precision)
         p0 = np.array([float(getattr(self.params, f)) for f in self.fields])
-        b = np.array(bounds, float) if bounds is not None else np.stack([p0 / 100, p0 * 100], 1)
+        # bounds: [[lo, hi]] per name, or {name: [lo, hi]} for some (the rest [p0 / 100, 100 p0])
+        default = {n: [v / 100, v * 100] for n, v in zip(self.names, p0)}
+        if isinstance(bounds, dict):
+            bounds = [bounds.get(n, default[n]) for n in self.names]
+        b = np.array(bounds if bounds is not None else [default[n] for n in self.names], float)
         self.lo, self.hi = jnp.asarray(np.log(b[:, 0]), dtype), jnp.asarray(np.log(b[:, 1]), dtype)
         self.model = ForwardModel(self.scene, self.particles, obs, window=window,
                                   capacity_multiplier=capacity_multiplier)

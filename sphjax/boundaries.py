@@ -21,7 +21,8 @@ EPS_SUPPORT = 1e-6  # of the kernel's peak W(0), see wall_pressure
 def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
     """Pressure of each boundary particle b, Pa, (Nb,): Adami, Hu & Adams (2012), eq. 27,
     the kernel average of its fluid neighbours plus the hydrostatic correction (static walls),
-      p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / (sum_f W_bf + 1e-6 W(0)))  (0 with no fluid near).
+      p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / (sum_f W_bf + 1e-6 W(0)))
+    (0 with no fluid near).
     sphjax's addition to the paper's walls, see `wall_support`."""
     n = position.shape[0]
     jb = idx[n_fluid:]

@@ -30,6 +30,8 @@ PARAM_KEYS = {"alpha": "alpha", "beta": "beta", "eps_xsph": "eps_xsph", "water.m
               "sediment.n": "hb_n", "sediment.m_reg": "hb_m", "gate.speed": "gate_speed",
               "c0": "c0"}
 
+AXIS = "ensemble"  # the mesh axis and the vmap axis of the members
+
 
 def parse_vary(spec: str) -> tuple[str, list[float]]:
     """KEY=a:b:n (n values, linear), KEY=log:a:b:n (log spacing), or KEY=v1,v2,... ."""
@@ -82,12 +84,12 @@ def ensemble_mesh(n_members: int):
     """A 1-D mesh over the most devices that divide the ensemble evenly."""
     devs = jax.devices()
     d = max(k for k in range(1, len(devs) + 1) if n_members % k == 0)
-    return Mesh(np.array(devs[:d]), ("ensemble",))
+    return Mesh(np.array(devs[:d]), (AXIS,))
 
 
 def shard(tree, mesh):
     """Lay the leading (ensemble) axis of every array of `tree` over the mesh."""
-    sh = NamedSharding(mesh, PartitionSpec("ensemble"))
+    sh = NamedSharding(mesh, PartitionSpec(AXIS))
     return jax.tree.map(lambda x: jax.device_put(x, sh), tree)
 
 
@@ -104,7 +106,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     """
     n_b = int(jax.tree.leaves(params)[0].shape[0])
     mesh = mesh or ensemble_mesh(n_b)
-    step = make_step(scene, particles, axis_name="ensemble")
+    step = make_step(scene, particles, axis_name=AXIS)
     search = neighbor_search(scene)
 
     @jax.jit
@@ -112,7 +114,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
         def one(s, p, nb):
             (s, nb, rep), _ = scan_steps(step, s, p, nb, scene.steps_per_frame)
             return s, nb, rep
-        return jax.vmap(one, axis_name="ensemble")(states, ps, nbrs)
+        return jax.vmap(one, axis_name=AXIS)(states, ps, nbrs)
 
     state0 = initial_state(scene, particles)
     states = shard(_stack(state0, n_b), mesh)
