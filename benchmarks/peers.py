@@ -31,170 +31,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
-import re
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-PEERS = Path("/tmp/peers")
-SPHJAX = Path(sys.executable).with_name("sphjax")
-JAXSPH_VENV = PEERS / "venv-jaxsph"
-PYSPH_VENV = PEERS / "venv-pysph"
-JAXSPH_SRC = Path("/tmp/jaxsph-src")
-JAXSPH_GIT = Path(os.environ.get("JAXSPH_GIT_DIR", "/nonexistent-jaxsph-git-dir"))
-PYSPH_DRIVER = PEERS / "pysph_db_driver.py"
-MM_CSV = ROOT / "sphjax/data/martin_moyce_1952/mm1952_n2eq2_a2.25in_front_table2.csv"
-
-G = 9.81
-A = 1.0                       # column width, m
-H_COL = 2.0                   # column height, m
-TANK = (6.0, 3.0)             # tank length, height, m (all three codes)
-U_REF = math.sqrt(2 * G * H_COL)  # 6.26 m/s; c0 = 10 u_ref = 62.6 m/s in both peers
-T_FRONT = 0.79
+from peer_common import (A, H_COL, JAXSPH_GIT, JAXSPH_VENV, PEERS, PYSPH_VENV, ROOT, SPHJAX, TANK,
+                         T_FRONT, eq26_front, load, log, med, sh)
+from peer_jaxsph import ensure_jaxsph, front_jaxsph, run_jaxsph
+from peer_pysph import ensure_pysph, front_pysph, run_pysph
 
 
-def log(**kw):
-    print(json.dumps(kw), flush=True)
-
-
-def sh(cmd, cwd=None, env=None, timeout=None):
-    """Run a command, return (rc, combined output, wall s)."""
-    t0 = time.perf_counter()
-    try:
-        p = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True,
-                           timeout=timeout)
-        out, rc = p.stdout + p.stderr, p.returncode
-    except subprocess.TimeoutExpired as e:
-        out = (e.stdout or b"").decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or "")
-        out, rc = out + f"\n[timeout after {timeout} s]", 124
-    return rc, out, time.perf_counter() - t0
-
-
-def load():
-    return os.getloadavg()
-
-
-def serial_env():
-    env = dict(os.environ)
-    env.update(OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
-    env.pop("VIRTUAL_ENV", None)
-    return env
-
-
-# --------------------------------------------------------------------------- installation
-def ensure_jaxsph() -> str | None:
-    """Venv with JAX-SPH (from the repository snapshot) and jax/jaxlib 0.10.1. Returns an error
-    message or None."""
-    py = JAXSPH_VENV / "bin/python"
-    if not (JAXSPH_SRC / "main.py").exists():
-        JAXSPH_SRC.mkdir(parents=True, exist_ok=True)
-        if (JAXSPH_GIT / "HEAD").exists():
-            log(step="jaxsph_extract", from_git_dir=str(JAXSPH_GIT), to=str(JAXSPH_SRC))
-            rc = subprocess.call(f"git --git-dir={JAXSPH_GIT} archive HEAD | tar -x -C {JAXSPH_SRC}",
-                                 shell=True)
-        else:
-            log(step="jaxsph_clone", to=str(JAXSPH_SRC))
-            shutil.rmtree(JAXSPH_SRC)
-            rc = subprocess.call(["git", "clone", "--depth", "1",
-                                  "https://github.com/tumaer/jax-sph", str(JAXSPH_SRC)])
-        if rc or not (JAXSPH_SRC / "main.py").exists():
-            return "could not obtain the JAX-SPH repository snapshot"
-    ok = py.exists() and sh([str(py), "-c", "import jax_sph, jax; assert jax.__version__ == '0.10.1'"])[0] == 0
-    if ok:
-        log(step="jaxsph_venv", status="reused", venv=str(JAXSPH_VENV))
-        return None
-    log(step="jaxsph_venv", status="creating", venv=str(JAXSPH_VENV))
-    for cmd in ([sys.executable, "-m", "venv", str(JAXSPH_VENV)],
-                [str(py), "-m", "pip", "install", "-q", str(JAXSPH_SRC)],
-                [str(py), "-m", "pip", "install", "-q", "jax==0.10.1", "jaxlib==0.10.1"]):
-        rc, out, wall = sh(cmd)
-        log(step="jaxsph_install", cmd=" ".join(cmd[-3:]), rc=rc, wall_s=round(wall, 1))
-        if rc:
-            return "JAX-SPH install failed: " + out.strip().splitlines()[-1][-300:]
-    return None
-
-
-PYSPH_DRIVER_SRC = r'''
-"""Driver for PySPH's dam_break_2d at any dx (written by sphjax/benchmarks/peers.py).
-
-The stock example builds mass and h from module-level values for dx = 0.03; here m = rho dx^2 and
-h = hdx dx, the column is 1/dx x 2/dx particles on a cell-centred grid (one dx from the wall
-layer, as in the stock example, so the effective wall face is dx/2 in front of it) and the tank is
-6 m x 3 m. Prints one JSON line: particle counts, steps, loop wall time of solver.solve().
-"""
-import json, sys, time
-import numpy as np
-from pysph.examples import dam_break_2d as db
-from pysph.base.utils import get_particle_array
-from pysph.tools.geometry import get_2d_tank
-
-TANK_L, TANK_H = 6.0, 3.0
-
-
-class DB(db.DamBreak2D):
-    def create_particles(self):
-        dx = self.dx
-        h, m = self.hdx * dx, db.ro * dx * dx
-        xt, yt = get_2d_tank(dx=dx, length=TANK_L, height=TANK_H,
-                             base_center=[TANK_L / 2, 0], num_layers=4)
-        nx, ny = int(round(db.fluid_column_width / dx)), int(round(db.fluid_column_height / dx))
-        i, j = np.mgrid[0:nx, 0:ny]
-        xf, yf = (i.ravel() + 1.0) * dx, (j.ravel() + 1.0) * dx
-        fluid = get_particle_array(name="fluid", x=xf, y=yf, h=h, m=m, rho=db.ro)
-        boundary = get_particle_array(name="boundary", x=xt, y=yt, h=h, m=m, rho=db.ro)
-        self.scheme.setup_properties([fluid, boundary])
-        self.kernel_corrections(fluid, boundary)
-        return [fluid, boundary]
-
-
-if __name__ == "__main__":
-    app = DB()
-    t0 = time.perf_counter()
-    app.setup(sys.argv[1:])
-    setup_s = time.perf_counter() - t0
-    for pa in app.particles:      # the scheme must see this dx's h (not the module's dx = 0.03)
-        assert abs(pa.h[0] - app.hdx * app.dx) < 1e-12 and abs(pa.m[0] - db.ro * app.dx**2) < 1e-9
-    t0 = time.perf_counter()
-    app.solver.solve(False)
-    loop_s = time.perf_counter() - t0
-    nf = app.particles[0].get_number_of_particles()
-    nb = app.particles[1].get_number_of_particles()
-    print("PEERS_JSON " + json.dumps(dict(n_fluid=nf, n_total=nf + nb, steps=app.solver.count,
-                                         t=app.solver.t, dt_last=app.solver.dt,
-                                         setup_s=setup_s, loop_s=loop_s,
-                                         output_dir=app.output_dir)), flush=True)
-'''
-
-
-def ensure_pysph() -> str | None:
-    py = PYSPH_VENV / "bin/python"
-    PYSPH_DRIVER.write_text(PYSPH_DRIVER_SRC)
-    if py.exists() and sh([str(py), "-c", "import pysph.examples.dam_break_2d"])[0] == 0:
-        log(step="pysph_venv", status="reused", venv=str(PYSPH_VENV))
-    else:
-        log(step="pysph_venv", status="creating (pip install pysph builds from source, ~3 min)",
-            venv=str(PYSPH_VENV))
-        for cmd in ([sys.executable, "-m", "venv", str(PYSPH_VENV)],
-                    [str(py), "-m", "pip", "install", "-q", "pysph"]):
-            rc, out, wall = sh(cmd)
-            log(step="pysph_install", cmd=" ".join(cmd[-2:]), rc=rc, wall_s=round(wall, 1))
-            if rc:
-                return "PySPH install failed: " + out.strip().splitlines()[-1][-300:]
-    # warm-up: generates and compiles (and caches) the kernels, so timed runs exclude it
-    r = run_pysph(0.001, 0.02, tag="warmup")
-    log(step="pysph_warmup_compile", wall_s=r.get("wall_s"), setup_s=r.get("setup_s"),
-        error=r.get("error"))
-    return r.get("error")
-
-
-# --------------------------------------------------------------------------- runs
 def run_sphjax(t_end, dx, out, output_interval):
     shutil.rmtree(out, ignore_errors=True)
     cmd = [str(SPHJAX), "run", "dam_break", "--set", f"dp={dx}", "--set", f"t_end={t_end}",
@@ -211,75 +60,6 @@ def run_sphjax(t_end, dx, out, output_interval):
                 mm_front_error_own=s.get("martin_moyce_front_error"), out=str(out))
 
 
-def jaxsph_args(t_end, dx, write_every=None, data_path=None):
-    args = ["config=cases/db.yaml", "gpu=-1", "dtype=float32", f"case.dx={dx}",
-            f"solver.t_end={t_end * math.sqrt(G):.6f}",   # JAX-SPH db is in units g = 1, m
-            "solver.dt=null",                              # CFL dt (stock 0.0003 is for H = 1)
-            f"case.u_ref={math.sqrt(2 * H_COL):.6f}",     # sqrt(2 g H), g = 1 -> c0 = 20
-            f"case.special.L={A}", f"case.special.H={H_COL}",
-            f"case.special.L_wall={TANK[0]}", f"case.special.H_wall={TANK[1]}"]
-    if write_every:
-        args += ["io.write_type=[h5]", f"io.write_every={write_every}", f"io.data_path={data_path}"]
-    else:
-        args += ["io.write_type=[]", f"io.data_path={PEERS / 'jaxsph_nowrite'}"]
-    return args
-
-
-def run_jaxsph(t_end, dx, write_every=None, data_path=None, timeout=None):
-    cmd = [str(JAXSPH_VENV / "bin/python"), "main.py"] + jaxsph_args(t_end, dx, write_every, data_path)
-    rc, txt, wall = sh(cmd, cwd=JAXSPH_SRC, env=serial_env(), timeout=timeout)
-    m_time = re.search(r"^time: ([\d.]+) s", txt, re.M)
-    m_dt = re.search(r"^dt_final\s*:\s*([\d.eE+-]+)", txt, re.M)
-    m_n = re.search(r"Total number of particles =\s*(\d+)", txt)
-    m_seq = re.search(r"sequence_length: (\d+)", txt)
-    if rc or not (m_time and m_dt and m_n):
-        return dict(error=f"JAX-SPH rc={rc}: " + txt.strip()[-400:])
-    dt_nd = float(m_dt.group(1))
-    seq = int(m_seq.group(1)) if m_seq else int(t_end * math.sqrt(G) / dt_nd)
-    steps = seq + 2                       # its loop runs sequence_length + 2 steps
-    nf = int(round(A / dx)) * int(round(H_COL / dx))
-    nt = int(m_n.group(1))
-    loop = float(m_time.group(1))
-    return dict(n_fluid=nf, n_total=nt, steps=steps, dt=dt_nd / math.sqrt(G), loop_s=loop,
-                process_s=wall, psps_fluid=nf * steps / loop, psps_all=nt * steps / loop,
-                reallocations=txt.count("Reallocate neighbors list"))
-
-
-def run_pysph(t_end, dx, tag="speed", out_dir=None, pfreq=None, timeout=None):
-    py = PYSPH_VENV / "bin/python"
-    out_dir = out_dir or PEERS / f"pysph_{tag}"
-    cmd = [str(py), str(PYSPH_DRIVER), "--dx", str(dx), "--tf", str(t_end), "-d", str(out_dir), "-q"]
-    cmd += ["--pfreq", str(pfreq)] if pfreq else ["--disable-output"]
-    rc, txt, wall = sh(cmd, cwd=PEERS, env=serial_env(), timeout=timeout)
-    m = re.search(r"^PEERS_JSON (.*)$", txt, re.M)
-    if rc or not m:
-        return dict(error=f"PySPH rc={rc}: " + txt.strip()[-400:], wall_s=round(wall, 1))
-    d = json.loads(m.group(1))
-    d.update(process_s=wall, wall_s=round(wall, 1), dt=d["t"] / max(d["steps"], 1),  # mean dt
-             psps_fluid=d["n_fluid"] * d["steps"] / d["loop_s"],
-             psps_all=d["n_total"] * d["steps"] / d["loop_s"])
-    return d
-
-
-# --------------------------------------------------------------------------- fronts
-def mm_table():
-    from sphjax import data            # reads MM_CSV
-    return data.martin_moyce_front()
-
-
-def eq26_front(t, front, a=A, t_max=None):
-    """eq. 26 relative RMS of Z = front / a vs Table 2 over the table's T <= the simulated end
-    (or t_max). Returns (error, n points, T_max used)."""
-    T_obs, Z_obs = mm_table()
-    Ts = np.asarray(t) * math.sqrt(2 * G / a)
-    Tend = Ts[-1] if t_max is None else min(Ts[-1], t_max * math.sqrt(2 * G / a))
-    keep = (T_obs <= Tend + 1e-9) & (T_obs >= Ts[0])
-    if not keep.any():
-        return None, 0, float(Tend)
-    Zs = np.interp(T_obs[keep], Ts, np.asarray(front) / a)
-    return float(np.sqrt(np.mean(((Z_obs[keep] - Zs) / Z_obs[keep]) ** 2))), int(keep.sum()), float(Tend)
-
-
 def front_sphjax(out):
     import h5py
     with h5py.File(Path(out) / "run.h5", "r") as f:
@@ -287,51 +67,6 @@ def front_sphjax(out):
         pos, t = f["position"][:, :nf], f["time"][:]
     x = pos[:, :, 0].max(axis=1) + dp / 2          # sphjax's back wall face is x = 0
     return t, x, float(x[0])
-
-
-def front_jaxsph(data_path, dx, dt):
-    import h5py
-    files = sorted(Path(data_path).glob("*/traj_*.h5"))
-    t, xmax, x0 = [], [], None
-    for fn in files:
-        step = int(fn.stem.split("_")[1])
-        with h5py.File(fn, "r") as f:
-            r, tag = f["r"][:], f["tag"][:]
-        xf = r[tag == 0, 0]
-        if x0 is None:
-            x0 = xf.min() - dx / 2
-        t.append(step * dt)
-        xmax.append(float(xf.max() + dx / 2 - x0))
-    return np.array(t), np.array(xmax), (xmax[0] if xmax else None)
-
-
-PYSPH_FRONT_SRC = r'''
-import json, sys
-import numpy as np
-from pysph.solver.utils import get_files, iter_output
-dx = float(sys.argv[2]); t, x = [], []; x0 = None
-for sd, fl in iter_output(get_files(sys.argv[1]), "fluid"):
-    xf = fl.get("x")
-    if x0 is None:
-        x0 = xf.min() - dx / 2
-    t.append(float(sd["t"])); x.append(float(xf.max() + dx / 2 - x0))
-print(json.dumps(dict(t=t, x=x)))
-'''
-
-
-def front_pysph(out_dir, dx):
-    rc, txt, _ = sh([str(PYSPH_VENV / "bin/python"), "-c", PYSPH_FRONT_SRC, str(out_dir), str(dx)])
-    if rc:
-        raise RuntimeError(txt[-400:])
-    d = json.loads(txt.strip().splitlines()[-1])
-    o = np.argsort(d["t"])
-    return np.array(d["t"])[o], np.array(d["x"])[o], d["x"][o[0]]
-
-
-# --------------------------------------------------------------------------- main
-def med(rs, k):
-    v = [r[k] for r in rs if r.get(k) is not None]
-    return float(np.median(v)) if v else None
 
 
 def main():
@@ -369,7 +104,7 @@ def main():
                                 "import pysph; print(pysph.__version__)"])[1].strip()
     log(step="versions", **versions)
 
-    runners = {"sphjax": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_run", 0.05),
+    runners = {"sphjax": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_run", min(0.05, a.t_end / 2)),
                "JAX-SPH": lambda: run_jaxsph(a.t_end, a.dx),
                "PySPH": lambda: run_pysph(a.t_end, a.dx)}
     codes = [c for c in runners if c not in errors]
@@ -481,7 +216,8 @@ def main():
         if not s:
             print(f"| {c} | {versions.get(c, '-')} | - | - | - | - | failed: {errors.get(c, '?')[:80]} | - | - |")
             continue
-        ratio = "1" if c == "sphjax" else f"{s['ratio_fluid']:.2f} ({s['ratio_all']:.2f})"
+        ratio = "1" if c == "sphjax" else (f"{s['ratio_fluid']:.2f} ({s['ratio_all']:.2f})"
+                                           if "ratio_fluid" in s else "-")
         if f.get("error") is None:
             fe = f.get("note", "not run")
         else:
