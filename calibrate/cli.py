@@ -64,6 +64,8 @@ def main(args) -> int:
     if not any(s.split("=", 1)[0].strip() == "precision" for s in sets):
         sets.append('precision="float64"')
     cfg = case.load(args.case, sets)
+    for warning in case.warnings(cfg):
+        print(warning, file=sys.stderr)
     if cfg["precision"] == "float64":
         jax.config.update("jax_enable_x64", True)
     if Path(args.data).is_file():

@@ -220,6 +220,28 @@ def c0_warning(cfg) -> str | None:
     return None
 
 
+def lattice_warnings(cfg, tolerance: float = 0.01) -> list[str]:
+    """Blocks are filled with whole columns and rows of dp (a side of 7.14 dp gets 7): a side off
+    the dp lattice by more than `tolerance` (relative) is built shorter or longer than the case
+    says, which shifts results between resolutions. Warned about, not refused."""
+    dp, out = cfg["dp"], []
+    for i, b in enumerate(cfg["blocks"]):
+        n = [round(b[side] / dp) for side in ("width", "height")]
+        built = [k * dp for k in n]
+        if any(abs(m - b[side]) > tolerance * b[side] for m, side in zip(built, ("width", "height"))):
+            out.append(f"warning: blocks.{i} = {b['width']} x {b['height']} m is "
+                       f"{b['width'] / dp:.2f} x {b['height'] / dp:.2f} dp (dp = {dp}): built as "
+                       f"{n[0]} x {n[1]} particles = {built[0]:.4g} x {built[1]:.4g} m; "
+                       f"a dp that divides both sides avoids this")
+    return out
+
+
+def warnings(cfg) -> list[str]:
+    """Every warning about a valid case: low c0, block sides off the dp lattice."""
+    c0 = c0_warning(cfg)
+    return ([c0] if c0 else []) + lattice_warnings(cfg)
+
+
 def parse_value(text: str):
     """A --set value: TOML syntax (1e-3, true, "eq13", [0.1, 0.2]); bare words are strings."""
     try:

@@ -14,8 +14,7 @@ def _run(args) -> int:
     from . import case
 
     cfg = case.load(args.case, args.set)  # validates everything before any JAX work
-    warning = case.c0_warning(cfg)
-    if warning:
+    for warning in case.warnings(cfg):
         print(warning, file=sys.stderr)
     out = Path(args.out or f"runs/{cfg['name']}")
     out.mkdir(parents=True, exist_ok=True)
@@ -105,6 +104,8 @@ def _ensemble(args) -> int:
     if not varies:
         raise CaseError("--vary: give at least one, e.g. --vary gate.speed=0.2:1.2:8")
     cfgs, keys, grid = ensemble.members(args.case, args.set, varies)
+    for warning in case.warnings(cfgs[0]):
+        print(warning, file=sys.stderr)
     out = Path(args.out or f"runs/{cfgs[0]['name']}_ensemble")
     out.mkdir(parents=True, exist_ok=True)
     run_ensemble(cfgs, keys, grid, out, progress=not args.quiet)
