@@ -25,6 +25,19 @@ def martin_moyce_front() -> tuple[np.ndarray, np.ndarray]:
     return d[:, 0], d[:, 1]
 
 
+MM_FRONT_SERIES = {  # label: (file, a in m); every n^2 = 2 front series shipped (PROVENANCE.md)
+    "Table 2, a = 2.25 in (Ocellaris copy)": ("mm1952_n2eq2_a2.25in_front_table2.csv", 0.05715),
+    "Table 2 (Lethe's copy)": ("mm1952_n2eq2_front_lethe.csv", 0.05715),
+    "Fig. 3, a = 2.25 in (PySPH digitisation)": ("mm1952_n2eq2_a2.25in_front_fig3_pysph.csv", 0.05715),
+    "Fig. 3, a = 1.125 in (PySPH digitisation)": ("mm1952_n2eq2_a1.125in_front_fig3_pysph.csv", 0.028575),
+}
+
+
+def martin_moyce_front_series() -> dict:
+    """{label: (T, Z, a m)} for every n^2 = 2 front series in the data folder."""
+    return {k: (*_csv(MM, f).T, a) for k, (f, a) in MM_FRONT_SERIES.items()}
+
+
 def martin_moyce_height() -> tuple[np.ndarray, np.ndarray]:
     """Table 6: (tau, H) with tau = t sqrt(g / a), H = h / (2 a)."""
     d = _csv(MM, "mm1952_n2eq2_a2.25in_residual_height_table6.csv")

@@ -18,3 +18,13 @@ def test_front_error_is_eq26():
     t = np.array([0.0, 1.0, 2.0])
     err = data.front_error(np.array([1.0, 2.0, 9.0]), np.array([1.0, 2.0, 3.0]), t, 1.1 * t)
     assert err["n"] == 2 and abs(err["error"] - 0.1) < 1e-12
+
+
+def test_martin_moyce_series_are_the_n2_fronts_in_their_own_units():
+    series = data.martin_moyce_front_series()
+    T2, Z2 = data.martin_moyce_front()
+    T, Z, a = series["Table 2, a = 2.25 in (Ocellaris copy)"]
+    assert np.array_equal(T, T2) and np.array_equal(Z, Z2) and a == 0.05715
+    for label, (T, Z, a) in series.items():
+        assert np.all(np.diff(T) > 0) and np.all(np.diff(Z) > 0), label   # a front only advances
+        assert Z[0] >= 1.0 and T[0] >= 0.0 and a in (0.05715, 0.028575), label
