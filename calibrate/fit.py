@@ -134,6 +134,7 @@ class Fit:
         state = init(z)
         J = None  # LM: the Jacobian at z, kept while trial steps are rejected
         rejected = 0
+        pred0 = None  # predictions at the start, for the fitted-vs-observed picture
         for it in range(iters):
             if method == "lm":
                 if J is None:
@@ -152,6 +153,7 @@ class Fit:
                 r = self.rw * (pred - self.obs_v)
                 z_new, state = update(grad, state, z)
                 accepted = True
+            pred0 = pred if pred0 is None else pred0
             rec = dict(iter=it, error=self.error(r), cost=float(0.5 * r @ r),
                        grad_norm=float(jnp.linalg.norm(grad)),
                        params=[float(v) for v in self.to_params(z)], accepted=bool(accepted))
@@ -175,7 +177,9 @@ class Fit:
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
                     forward_evaluations=n_fwd,
-                    predictions=[float(v) for v in pred], **unc)
+                    predictions=[float(v) for v in pred],
+                    initial_predictions=[float(v) for v in (pred if pred0 is None else pred0)],
+                    **unc)
 
     def uncertainty(self, z, r, J):
         """Gauss-Newton covariance sigma^2 (J^T J)^-1 in parameter space (delta method)."""

@@ -22,22 +22,7 @@ def all(res, obs, out):
     fig.savefig(out / "loss_history.png", dpi=120)
     plt.close(fig)
 
-    pred = np.asarray(res["predictions"])
-    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
-    for q in sorted(set(obs.quantity)):
-        m = np.array([qq == q for qq in obs.quantity])
-        xs = np.unique(obs.x[m][~np.isnan(obs.x[m])]) if q.endswith(("height", "surface")) else [np.nan]
-        for x in xs:
-            k = m & ((obs.x == x) if not np.isnan(x) else True)
-            lab = f"{q}" + (f" x = {x:g}" if not np.isnan(x) else "")
-            line, = ax.plot(obs.t[k], obs.value[k], "o", ms=3, label=f"observed {lab}")
-            order = np.argsort(obs.t[k])
-            ax.plot(obs.t[k][order], pred[k][order], "-", c=line.get_color(), label=f"fitted {lab}")
-    ax.set(xlabel="t (s)", ylabel="m", title=f"fitted vs observed (error {res['error']:.3g})")
-    ax.legend(fontsize=6)
-    ax.grid(alpha=0.3)
-    fig.savefig(out / "fit_vs_observed.png", dpi=120)
-    plt.close(fig)
+    fit_vs_observed(res, obs, out / "fit_vs_observed.png")
 
     if "landscape" in res:
         L = res["landscape"]
@@ -50,3 +35,40 @@ def all(res, obs, out):
         ax.legend()
         fig.savefig(out / "landscape.png", dpi=120)
         plt.close(fig)
+
+
+def _groups(obs, m):
+    """How to draw the rows `m` of one quantity: fronts and station heights against t (one
+    curve per station), profiles (more stations than times) against x (one curve per time).
+    Returns (axis name, [(label, row mask), ...])."""
+    if np.all(np.isnan(obs.x[m])):
+        return "t", [("", m)]
+    xs, ts = np.unique(obs.x[m]), np.unique(obs.t[m])
+    if len(ts) < len(xs):
+        return "x", [(f"t = {t:g} s", m & (obs.t == t)) for t in ts]
+    return "t", [(f"x = {x:g} m", m & (obs.x == x)) for x in xs]
+
+
+def fit_vs_observed(res, obs, path):
+    """One panel per observed quantity: data (dots), the fit (lines), the start (dotted)."""
+    pred = np.asarray(res["predictions"])
+    pred0 = np.asarray(res.get("initial_predictions", pred))
+    qs = sorted(set(obs.quantity))
+    fig, axes = plt.subplots(1, len(qs), figsize=(4.8 * len(qs), 3.8), constrained_layout=True,
+                             squeeze=False)
+    for ax, q in zip(axes[0], qs):
+        m = np.array([qq == q for qq in obs.quantity])
+        along, groups = _groups(obs, m)
+        coord = obs.t if along == "t" else obs.x
+        for i, (label, k) in enumerate(groups):
+            o = np.argsort(coord[k])
+            c = f"C{i % 10}"
+            ax.plot(coord[k][o], obs.value[k][o], "o", ms=3, c=c, label=f"observed {label}")
+            ax.plot(coord[k][o], pred[k][o], "-", c=c, label=f"fitted {label}")
+            ax.plot(coord[k][o], pred0[k][o], ":", c=c, lw=1)
+        ax.set(xlabel="t (s)" if along == "t" else "x (m)", ylabel=f"{q} (m)", title=q)
+        ax.legend(fontsize=7, title="dotted: start", title_fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"fitted vs observed: eq. 26 error {res['error']:.3g}")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -39,28 +39,40 @@ def relative_rms(exact, simulated):
 # station x0 is  H_S(x0) = sum_{i in S} V_i w1(x_i - x0),  V_i = m_i / rho_i (area per particle):
 # the integral over y of S's area fraction, smoothed over +-b in x. It is differentiable in every
 # particle position (jax.grad gives a meaningful answer) and equals the surface height of a layer
-# that rests on the floor without voids. b = 2h by default.
+# that rests on the floor without voids. b = 2h by default. Within b of the back wall (x = 0)
+# the bump is divided by its part inside the fluid, so the wall does not halve the reading.
 
 def _w1(s, b):
     u = jnp.clip(1.0 - (s / b) ** 2, 0.0, None)
     return 15.0 / (16.0 * b) * u * u
 
 
-def column_thickness(pos, volume, mask, x0, b):
-    """H_S(x0) for the particles where mask is True; x0 scalar or (S,) stations, m."""
+def _w1_cdf(u):
+    """int_{-1}^{u} of the unit biweight, u clipped to [-1, 1]."""
+    u = jnp.clip(u, -1.0, 1.0)
+    return 0.5 + 15.0 / 16.0 * (u - 2.0 * u ** 3 / 3.0 + u ** 5 / 5.0)
+
+
+def column_thickness(pos, volume, mask, x0, b, walls=(0.0, jnp.inf)):
+    """H_S(x0) for the particles where mask is True; x0 scalar or (S,) stations, m.
+
+    Near a wall (x = walls[0] or walls[1]) part of the bump lies outside the fluid; dividing by
+    the part inside keeps a layer of uniform thickness at its thickness up to the wall (without
+    it a station at the wall reads half the layer)."""
     x0 = jnp.atleast_1d(jnp.asarray(x0, pos.dtype))
     w = _w1(pos[None, :, 0] - x0[:, None], b)
-    return jnp.sum(jnp.where(mask[None, :], volume[None, :] * w, 0.0), axis=1)
+    inside = _w1_cdf((walls[1] - x0) / b) - _w1_cdf((walls[0] - x0) / b)
+    return jnp.sum(jnp.where(mask[None, :], volume[None, :] * w, 0.0), axis=1) / inside
 
 
-def sediment_height(pos, volume, sediment, x0, b):
+def sediment_height(pos, volume, sediment, x0, b, walls=(0.0, jnp.inf)):
     """Sediment surface height at stations x0, m (smooth definition above)."""
-    return column_thickness(pos, volume, sediment, x0, b)
+    return column_thickness(pos, volume, sediment, x0, b, walls)
 
 
-def free_surface_height(pos, volume, fluid, x0, b):
+def free_surface_height(pos, volume, fluid, x0, b, walls=(0.0, jnp.inf)):
     """Free-surface height (water over sediment) at stations x0, m: the thickness of all fluid."""
-    return column_thickness(pos, volume, fluid, x0, b)
+    return column_thickness(pos, volume, fluid, x0, b, walls)
 
 
 def naive_sediment_height(pos, sediment, x0, dp: float):
