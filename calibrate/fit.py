@@ -26,6 +26,10 @@ from .model import ForwardModel
 
 FD_STEP = 0.05  # log-space step of the finite-difference Jacobian (5 %)
 MAX_REJECTED = 5  # LM stops after this many rejected trial steps in a row (damping x 2^15)
+# |d r_i / d log p| above this is no physical sensitivity (residuals are relative, O(1)): the
+# derivative of the rollout has blown up (measured: 1.8e17 for the Birnbaum HBP fit at dp 0.0084,
+# where central differences give entries of order 1)
+MAX_SENSITIVITY = 1e6
 
 
 class FitError(RuntimeError):
@@ -101,6 +105,18 @@ class Fit:
         if bool(aux["unstable"]):
             raise FitError(f"the rollout went unstable during the {what}: narrow the bounds")
 
+    def _check_jacobian(self, J, jacobian):
+        a = np.abs(np.asarray(J, float))
+        if np.all(np.isfinite(a)) and a.max(initial=0.0) <= MAX_SENSITIVITY:
+            return
+        worst = [n for n, col in zip(self.names, a.T) if not np.all(np.isfinite(col))
+                 or col.max() > MAX_SENSITIVITY]
+        size = "not finite" if not np.all(np.isfinite(a)) else f"up to {a.max():.3g}"
+        hint = ("the exact derivative of this rollout has blown up: use --jacobian fd, a shorter "
+                "--window or a lower sediment.mu_max" if jacobian == "ad" else "narrow the bounds")
+        raise FitError(f"the residual Jacobian is unusable (d r / d log p {size} for "
+                       f"{', '.join(worst)}): {hint}")
+
     # the fit ---------------------------------------------------------------------------
     def _jac_fd(self, z, step=FD_STEP):
         """Central finite-difference Jacobian in log-space (2 k + 1 forward runs): for rollouts
@@ -140,6 +156,7 @@ class Fit:
                 if J is None:
                     J, (r, (pred, aux)) = jac(z)
                     self._check(aux, "fit")
+                    self._check_jacobian(J, jacobian)
                     n_grad += 1
                 grad = J.T @ r
                 z_new, state, accepted = update(r, J, state, z, self._cost)

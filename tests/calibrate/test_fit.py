@@ -1,8 +1,9 @@
 """Calibration: optimisers on a known problem, one compiled function for every iteration, and a
-small twin experiment on the lab case (one parameter, coarse, float64)."""
+small twin experiment on the lab case (two parameters, coarse, float64), a blown-up Jacobian refused."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from calibrate import optim
 from calibrate.fit import Fit
@@ -42,3 +43,15 @@ def test_twin_two_parameters_recovers_truth_without_retrace(x64):
     # one compiled Jacobian (and one trial-cost function) serve every iteration
     assert traces[0] == traces[-1] == 2, traces
     assert np.all(np.isfinite(res["standard_errors"])) and abs(res["correlation"][0][1]) < 1
+
+
+def test_a_blown_up_jacobian_stops_the_fit_naming_the_parameter():
+    from calibrate.fit import FitError
+
+    fit = Fit.__new__(Fit)           # only the check, no rollout
+    fit.names = ["sediment.K", "sediment.n"]
+    fit._check_jacobian(np.array([[0.3, -2.0], [1.0, 0.0]]), "ad")        # ordinary: passes
+    with pytest.raises(FitError, match=r"up to 1\.8e\+17 for sediment\.n\): the exact derivative"):
+        fit._check_jacobian(np.array([[0.3, 1.8e17], [1.0, 0.0]]), "ad")
+    with pytest.raises(FitError, match=r"not finite for sediment\.K\): narrow the bounds"):
+        fit._check_jacobian(np.array([[np.nan, 1.0], [1.0, 0.0]]), "fd")
