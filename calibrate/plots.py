@@ -63,8 +63,8 @@ def fit_vs_observed(res, obs, path):
         for i, (label, k) in enumerate(groups):
             o = np.argsort(coord[k])
             c = f"C{i % 10}"
-            ax.plot(coord[k][o], obs.value[k][o], "o", ms=3, c=c, label=f"observed {label}")
-            ax.plot(coord[k][o], pred[k][o], "-", c=c, label=f"fitted {label}")
+            ax.plot(coord[k][o], obs.value[k][o], "o", ms=3, c=c, alpha=0.4, label=f"observed {label}")
+            ax.plot(coord[k][o], pred[k][o], "-", c=c, lw=1.8, zorder=3, label=f"fitted {label}")
             ax.plot(coord[k][o], pred0[k][o], ":", c=c, lw=1)
         ax.set(xlabel="t (s)" if along == "t" else "x (m)", ylabel=f"{q} (m)", title=q)
         ax.legend(fontsize=7, title="dotted: start", title_fontsize=7)
