@@ -29,15 +29,14 @@ def main():
         nf, dp = int(f.attrs["n_fluid"]), float(f.attrs["dp"])
         t, x = f["time"][:], f["position"][:, :nf, 0].max(axis=1) + 0.5 * dp
     Ts, Zs = t * np.sqrt(2 * G / a.a), x / a.a
-    shifts = np.linspace(0.0, 1.0, 401)
     print("| series | points | eq. 26 | best delay dT | eq. 26 after it | delay at the experiment's a |")
     print("|---|---|---|---|---|---|")
     for label, (T, Z, a_exp) in data.martin_moyce_front_series().items():
         k = (T <= Ts[-1]) & (T >= Ts[0])
-        err = [np.sqrt(np.mean(((Z[k] - np.interp(T[k] - s, Ts, Zs)) / Z[k]) ** 2)) for s in shifts]
-        best = int(np.argmin(err))
-        print(f"| {label} | {k.sum()} | {100 * err[0]:.1f} % | {shifts[best]:.3f} | "
-              f"{100 * err[best]:.1f} % | {1e3 * shifts[best] / np.sqrt(2 * G / a_exp):.1f} ms |")
+        _, raw = data.best_delay(T[k], Z[k], Ts, Zs, shifts=np.zeros(1))
+        dT, err = data.best_delay(T[k], Z[k], Ts, Zs, shifts=np.linspace(0.0, 1.0, 401))
+        print(f"| {label} | {k.sum()} | {100 * raw:.1f} % | {dT:.3f} | "
+              f"{100 * err:.1f} % | {1e3 * dT / np.sqrt(2 * G / a_exp):.1f} ms |")
 
 
 if __name__ == "__main__":

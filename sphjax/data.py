@@ -59,12 +59,18 @@ def martin_moyce_errors(t, front_x, height, *, a: float, g: float) -> dict:
     rms = lambda e, s: float(np.sqrt(np.mean(((e - s) / e) ** 2)))
     # Diagnostic, not the acceptance figure: the error left once the simulated front is delayed
     # by the best shift dT in [0, 1] (a finite release time in the experiment would show so).
-    shifts = np.linspace(0.0, 1.0, 201)
-    shifted = [rms(Z[kf], np.interp(T[kf] - s, Ts, np.asarray(front_x) / a)) for s in shifts]
-    best = int(np.argmin(shifted))
+    shift, shifted = best_delay(T[kf], Z[kf], Ts, np.asarray(front_x) / a)
     return dict(front=rms(Z[kf], zf), n_front=int(kf.sum()),
                 height=rms(H[kh], hh), n_height=int(kh.sum()),
-                front_best_shift_T=float(shifts[best]), front_shifted=float(shifted[best]))
+                front_best_shift_T=shift, front_shifted=shifted)
+
+
+def best_delay(T, Z, Ts, Zs, shifts=np.linspace(0.0, 1.0, 201)):
+    """The delay dT of a simulated curve Zs(Ts) that minimises its eq. 26 error against (T, Z):
+    (dT, the error left)."""
+    err = [float(np.sqrt(np.mean(((Z - np.interp(T - s, Ts, Zs)) / Z) ** 2))) for s in shifts]
+    best = int(np.argmin(err))
+    return float(shifts[best]), err[best]
 
 
 RONDON = "rondon_2011_submerged_collapse"
