@@ -2,7 +2,7 @@
 `lax.scan` rollout (one outer scan over output frames, each an inner scan of checkpointed steps).
 
 Observations are predicted from the frames (every `output_interval`) by linear interpolation in
-time; the observables are the smooth ones of `sphjax.observe` (column integrals, soft maximum).
+time; the observables are those of `sphjax.observe` (smooth column integrals, the foremost particle).
 The neighbour list is allocated once, generously, outside the differentiated function; every
 evaluation returns its overflow flag, which the fit driver checks.
 """
@@ -78,8 +78,8 @@ class ForwardModel:
         vol = self.mass / state.density[:nf]
         sed_h = observe.sediment_height(pos, vol, self.sed, self.stations, self.b)
         fs_h = observe.free_surface_height(pos, vol, self.fluid, self.stations, self.b)
-        wf = observe.smooth_front(pos, self.water, dp) if self.has_water else jnp.zeros((), pos.dtype)
-        sf = observe.smooth_front(pos, self.sed, dp) if self.has_sediment else jnp.zeros((), pos.dtype)
+        wf = observe.front(pos, dp, self.water) if self.has_water else jnp.zeros((), pos.dtype)
+        sf = observe.front(pos, dp, self.sed) if self.has_sediment else jnp.zeros((), pos.dtype)
         return jnp.concatenate([sed_h, fs_h, wf[None], sf[None]])
 
     def forward(self, params):

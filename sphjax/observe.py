@@ -4,14 +4,19 @@ Each takes fluid positions `pos` (Nf, 2) and returns a scalar or a small array.
 """
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 
-def front(pos, dp: float):
-    """Surge-front position, m: the largest x of any fluid particle plus dp/2 (the particle's
-    own half width, so that the initial front equals the column width)."""
-    return jnp.max(pos[:, 0]) + 0.5 * dp
+def front(pos, dp: float, mask=None):
+    """Surge-front position, m: the largest x of any fluid particle (of those where `mask` is
+    True) plus dp/2 (the particle's own half width, so that the initial front equals the column
+    width). Differentiable almost everywhere (through the foremost particle).
+
+    (A soft maximum, (1/k) log sum exp(k x) with k = 1/dp, was used for fits until it was
+    measured to lead this front by a median 1.2 dp on the Birnbaum slump, a bias a fit absorbs
+    into the rheology.)"""
+    x = pos[:, 0] if mask is None else jnp.where(mask, pos[:, 0], -jnp.inf)
+    return jnp.max(x) + 0.5 * dp
 
 
 def column_height(pos, dp: float, *, x_wall: float = 0.0, band: float | None = None):
@@ -80,14 +85,6 @@ def naive_sediment_height(pos, sediment, x0, dp: float):
     x0 = jnp.atleast_1d(jnp.asarray(x0, pos.dtype))
     near = (jnp.abs(pos[None, :, 0] - x0[:, None]) < dp) & sediment[None, :]
     return jnp.max(jnp.where(near, pos[None, :, 1], -jnp.inf), axis=1) + 0.5 * dp
-
-
-def smooth_front(pos, mask, dp: float):
-    """Water front, m: a soft maximum of x over the masked particles, (1/k) log sum exp(k x),
-    k = 1/dp (within ~dp log(n) of the true max; differentiable), + dp/2."""
-    k = 1.0 / dp
-    x = jnp.where(mask, pos[:, 0], -jnp.inf)
-    return jax.nn.logsumexp(k * x) / k + 0.5 * dp
 
 
 def kinetic_energy_by_phase(vel, mass, phase, codes):
