@@ -19,18 +19,19 @@ def _csv(folder: str, name: str) -> np.ndarray:
     return np.loadtxt(rows[1:], delimiter=",", ndmin=2)
 
 
-def martin_moyce_front() -> tuple[np.ndarray, np.ndarray]:
-    """Table 2: (T, Z) with T = t sqrt(2 g / a), Z = x_front / a."""
-    d = _csv(MM, "mm1952_n2eq2_a2.25in_front_table2.csv")
-    return d[:, 0], d[:, 1]
-
-
+MM_TABLE2 = "Table 2, a = 2.25 in (Ocellaris copy)"
 MM_FRONT_SERIES = {  # label: (file, a in m); every n^2 = 2 front series shipped (PROVENANCE.md)
-    "Table 2, a = 2.25 in (Ocellaris copy)": ("mm1952_n2eq2_a2.25in_front_table2.csv", 0.05715),
+    MM_TABLE2: ("mm1952_n2eq2_a2.25in_front_table2.csv", 0.05715),
     "Table 2 (Lethe's copy)": ("mm1952_n2eq2_front_lethe.csv", 0.05715),
     "Fig. 3, a = 2.25 in (PySPH digitisation)": ("mm1952_n2eq2_a2.25in_front_fig3_pysph.csv", 0.05715),
     "Fig. 3, a = 1.125 in (PySPH digitisation)": ("mm1952_n2eq2_a1.125in_front_fig3_pysph.csv", 0.028575),
 }
+
+
+def martin_moyce_front() -> tuple[np.ndarray, np.ndarray]:
+    """Table 2: (T, Z) with T = t sqrt(2 g / a), Z = x_front / a."""
+    d = _csv(MM, MM_FRONT_SERIES[MM_TABLE2][0])
+    return d[:, 0], d[:, 1]
 
 
 def martin_moyce_front_series() -> dict:
