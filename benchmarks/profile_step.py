@@ -16,7 +16,6 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from _common import emit, print_rows, time_call
 
 from sphjax import case, pairs, rollout

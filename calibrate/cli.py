@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import sys
+
+import numpy as np
 from pathlib import Path
 
 from sphjax.case import CaseError
@@ -22,7 +24,10 @@ def add_parser(sub):
     c.add_argument("--loss", default="eq26", choices=("eq26", "lsq"))
     c.add_argument("--lr", type=float, default=0.1, help="Adam step in log-space")
     c.add_argument("--window", type=float, default=None, help="truncate gradients every T s")
-    c.add_argument("--landscape", type=int, default=0, help="N x N grid of the first two params")
+    c.add_argument("--landscape", type=int, default=0,
+                   help="N x N grid of the first two params around the fitted values")
+    c.add_argument("--landscape-factor", type=float, default=3.0,
+                   help="the grid spans fitted/F .. fitted*F (log-spaced)")
     c.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI",
                    help="box for one fitted parameter (default: [value / 100, 100 value])")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -47,6 +52,14 @@ def parse_bounds(specs, names):
             raise CaseError(f"--bounds {spec!r}: expected KEY=LO:HI with 0 < LO < HI") from None
         given[key] = [lo, hi]
     return given
+
+
+def check_landscape(n, factor, names):
+    if n and (n < 2 or len(names) < 2):
+        raise CaseError(f"--landscape {n}: expected 0 (none) or N >= 2 with two or more --params "
+                        f"(got {len(names)})")
+    if not factor > 1:
+        raise CaseError(f"--landscape-factor {factor:g}: expected a factor > 1")
 
 
 def main(args) -> int:
@@ -74,6 +87,7 @@ def main(args) -> int:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     bounds = parse_bounds(args.bounds, names)
+    check_landscape(args.landscape, args.landscape_factor, names)
     fit = Fit(cfg, obs, names, loss=args.loss, window=args.window, bounds=bounds)
     out = Path(args.out or f"runs/{cfg['name']}_calibration")
     out.mkdir(parents=True, exist_ok=True)
@@ -82,8 +96,10 @@ def main(args) -> int:
     res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=args.jacobian,
                   log=lambda s: print(s, file=sys.stderr, flush=True))
     if args.landscape:
-        g0, g1, err = fit.landscape(res["fitted"], n=args.landscape)
-        res["landscape"] = dict(values_0=g0.tolist(), values_1=g1.tolist(), error=err.tolist())
+        g0, g1, err = fit.landscape(res["fitted"], factor=args.landscape_factor,
+                                    n=args.landscape, log=lambda s: print(s, file=sys.stderr, flush=True))
+        res["landscape"] = dict(values_0=g0.tolist(), values_1=g1.tolist(),
+                                error=[[None if np.isnan(v) else v for v in r] for r in err.tolist()])
     (out / "calibration.json").write_text(json.dumps(res, indent=2))
     plots.all(res, obs, out)
     for n, v, s in zip(names, res["fitted"], res["standard_errors"]):

@@ -62,6 +62,7 @@ class Fit:
         scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
         self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
         self.traces = 0  # incremented when the residual function is (re)traced
+        self._log = print  # progress lines (run() sets its own)
         self._vg = jax.jit(jax.value_and_grad(self._cost_aux, has_aux=True))
         self._jac = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
         self._res = jax.jit(self._residuals)
@@ -123,11 +124,14 @@ class Fit:
         whose exact derivative is dominated by chaos (measured on the Rondon collapse over 0.7 s:
         d cost / d log tau_B = +171 by jacfwd, -103 by a 1 % difference, -72 by 10 %), a
         difference over a finite step follows the cost's trend instead of its roughness."""
+        t0 = time.perf_counter()
         r, aux = self._res(z)
         cols = []
         for k in range(z.shape[0]):
             e = jnp.zeros_like(z).at[k].set(step)
             cols.append((self._res(z + e)[0] - self._res(z - e)[0]) / (2 * step))
+            self._log(f"  finite-difference Jacobian: {self.names[k]} done, {2 * k + 3}/"
+                      f"{2 * z.shape[0] + 1} runs, {time.perf_counter() - t0:.0f} s")
         return jnp.stack(cols, axis=1), (r, aux)
 
     def run(self, *, method="lm", iters=20, p_init=None, lr=0.1, tol=1e-6, log=print,
@@ -135,6 +139,8 @@ class Fit:
         """jacobian (LM only): "ad" (jax.jacfwd through the rollout) or "fd" (_jac_fd)."""
         z = self.to_z(p_init if p_init is not None else
                       [float(getattr(self.params, f)) for f in self.fields])
+        z_start = z
+        self._log = log
         hist = []
         t0 = time.perf_counter()
         n_grad = n_fwd = 0
@@ -190,7 +196,7 @@ class Fit:
             n_grad += 1
         unc = self.uncertainty(z, r, J)
         return dict(names=self.names, method=method, jacobian=jacobian,
-                    initial=hist[0]["params"] if hist else None,
+                    initial=[float(v) for v in self.to_params(z_start)],
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
                     forward_evaluations=n_fwd,
@@ -214,22 +220,36 @@ class Fit:
         return dict(standard_errors=se.tolist(), covariance=cov.tolist(),
                     correlation=corr.tolist(), sigma2=sigma2)
 
-    def landscape(self, centre, factor=3.0, n=5):
+    def landscape(self, centre, factor=3.0, n=5, log=print):
         """eq. 26 error on an n x n log grid of the first two parameters (factor around
-        `centre`), all in one vmapped forward run. Returns (values_0, values_1, error[n, n])."""
+        `centre`): one vmapped forward run per row of n members, the same compiled function for
+        every row, progress after each; a member whose rollout overflowed or went unstable is
+        NaN. Returns (values_0, values_1, error[n, n])."""
         c = np.asarray(centre, float)
         g0 = np.geomspace(c[0] / factor, c[0] * factor, n)
         g1 = np.geomspace(c[1] / factor, c[1] * factor, n)
-        P0, P1 = np.meshgrid(g0, g1, indexing="ij")
         rest = c[2:]
 
         def err(p0, p1):
             vals = jnp.concatenate([jnp.stack([p0, p1]), jnp.asarray(rest, p0.dtype)])
             params = self.params.replace(**{f: vals[i] for i, f in enumerate(self.fields)})
-            pred, _ = self.model.forward(params)
+            pred, aux = self.model.forward(params)
             r = self.rw * (pred - self.obs_v)
-            return jnp.sqrt(jnp.mean(r * r))
+            return jnp.sqrt(jnp.mean(r * r)), aux
 
         dt = self.lo.dtype
-        e = jax.jit(jax.vmap(err))(jnp.asarray(P0.ravel(), dt), jnp.asarray(P1.ravel(), dt))
-        return g0, g1, np.asarray(e).reshape(n, n)
+        row = jax.jit(jax.vmap(err, in_axes=(None, 0)))
+        e = np.empty((n, n))
+        t0 = time.perf_counter()
+        for i, p0 in enumerate(g0):
+            ei, aux = row(jnp.asarray(p0, dt), jnp.asarray(g1, dt))
+            bad = np.asarray(aux["overflow"], bool) | np.asarray(aux["unstable"], bool)
+            e[i] = np.where(bad, np.nan, np.asarray(ei))   # blank in the picture, named below
+            for p1 in g1[bad]:
+                log(f"landscape: no error at {self.names[0]} = {p0:.4g}, {self.names[1]} = "
+                    f"{p1:.4g} (the rollout overflowed its neighbour list or went unstable)")
+            done = time.perf_counter() - t0
+            log(f"landscape row {i + 1}/{n} ({self.names[0]} = {p0:.4g}): min error "
+                f"{np.nanmin(e[i], initial=np.inf):.4g}, {done:.0f} s, "
+                f"ETA {done / (i + 1) * (n - i - 1):.0f} s")
+        return g0, g1, e

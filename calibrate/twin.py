@@ -11,7 +11,6 @@ import argparse
 import json
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from sphjax import case

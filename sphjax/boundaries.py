@@ -24,7 +24,6 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
       p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / (sum_f W_bf + 1e-6 W(0)))
     (0 with no fluid near).
     sphjax's addition to the paper's walls, see `wall_support`."""
-    n = position.shape[0]
     jb = idx[n_fluid:]
     fluid = jb < n_fluid
     jc = jnp.where(fluid, jb, 0)

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import case, neighbors
+from . import case
 from .case import CaseError
 from .rollout import MAX_REALLOCATIONS, Unstable, describe_bad, initial_state, scan_steps
 from .step import make_step, neighbor_search

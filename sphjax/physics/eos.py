@@ -5,7 +5,6 @@ Sound speed c = sqrt(dp/drho) = c0 (rho / rho0)^((gamma - 1) / 2).
 """
 from __future__ import annotations
 
-import jax.numpy as jnp
 
 GAMMA = 7.0
 

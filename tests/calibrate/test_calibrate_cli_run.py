@@ -1,0 +1,50 @@
+"""`sphjax calibrate` end to end on a user's CSV: a twin fit of the lab case (coarse), its
+calibration.json, its pictures, and a landscape whose best grid point is the truth."""
+import json
+
+import numpy as np
+
+from calibrate import observations
+from calibrate.twin import CAP, TRUTH, synthetic
+from sphjax import case
+from sphjax.cli import main
+
+SETS = ["dp=0.025", "t_end=0.08", f"sediment.mu_max={CAP}", 'precision="float32"']
+
+
+def test_calibrate_writes_json_pictures_and_a_landscape_centred_on_the_truth(tmp_path, capsys):
+    cfg = case.load("lab_gate", SETS)
+    csv = tmp_path / "obs.csv"
+    observations.save(synthetic(cfg, truth=TRUTH), csv, comment="twin of lab_gate")
+    out = tmp_path / "fit"
+    argv = ["calibrate", "lab_gate", "--data", str(csv), "--iters", "0", "--landscape", "3",
+            "--landscape-factor", "2", "--out", str(out)]
+    for k, v in TRUTH.items():        # start at the truth: the landscape is centred there
+        argv += ["--set", f"{k}={v}"]
+    for s in SETS:
+        argv += ["--set", s]
+    assert main(argv) == 0
+    res = json.loads((out / "calibration.json").read_text())
+    assert res["names"] == list(TRUTH) and res["initial"] == res["fitted"]
+    np.testing.assert_allclose(res["fitted"], list(TRUTH.values()), rtol=1e-6)
+    L = res["landscape"]
+    np.testing.assert_allclose(L["values_0"], np.array([0.5, 1, 2]) * TRUTH["sediment.mu_B"], rtol=1e-6)
+    err = np.array(L["error"], float)
+    assert err.shape == (3, 3) and np.all(np.isfinite(err))
+    # noise-free data from the truth: zero error at the centre (to float32 rounding), and every
+    # other grid point, a factor 2 off in one parameter or both, misfits by far more
+    assert err[1, 1] < 1e-5 and np.delete(err.ravel(), 4).min() > 30 * err[1, 1]
+    for png in ("loss_history.png", "fit_vs_observed.png", "landscape.png"):
+        assert (out / png).stat().st_size > 10_000, png
+    lines = capsys.readouterr().err.splitlines()
+    assert sum("landscape row" in s and "ETA" in s for s in lines) == 3
+
+
+def test_bad_landscape_one_line_error(capsys, tmp_path):
+    argv = ["calibrate", "rondon_loose", "--data", "rondon_loose", "--params", "sediment.tau_B",
+            "--landscape", "4", "--out", str(tmp_path / "fit")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == ("error: --landscape 4: expected 0 (none) or N >= 2 with two or more "
+                       "--params (got 1)")
+    assert not (tmp_path / "fit").exists()
