@@ -1,11 +1,11 @@
 """`sphjax calibrate CASE --data FILE|DATASET [--params k1,k2] [--method lm|adam] [--iters N]
-[--loss eq26|lsq] [--window T] [--landscape N] [--set k=v ...] [--out DIR]`."""
+[--jacobian ad|fd] [--loss eq26|lsq] [--lr A] [--window T] [--landscape N] [--landscape-factor F]
+[--bounds KEY=LO:HI ...] [--set k=v ...] [--out DIR]`."""
 from __future__ import annotations
 
 import json
+import math
 import sys
-
-import numpy as np
 from pathlib import Path
 
 from sphjax.case import CaseError
@@ -55,11 +55,24 @@ def parse_bounds(specs, names):
 
 
 def check_landscape(n, factor, names):
-    if n and (n < 2 or len(names) < 2):
-        raise CaseError(f"--landscape {n}: expected 0 (none) or N >= 2 with two or more --params "
-                        f"(got {len(names)})")
+    if n and n < 2:
+        raise CaseError(f"--landscape {n}: expected 0 (none) or a grid of N >= 2")
+    if n and len(names) < 2:
+        raise CaseError(f"--landscape {n}: needs two or more --params (got {len(names)}: "
+                        f"{','.join(names)})")
     if not factor > 1:
         raise CaseError(f"--landscape-factor {factor:g}: expected a factor > 1")
+
+
+def json_ready(x):
+    """NaN and inf (a singular covariance, a failed landscape member) as null: strict JSON."""
+    if isinstance(x, dict):
+        return {k: json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_ready(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 def main(args) -> int:
@@ -70,6 +83,10 @@ def main(args) -> int:
     from . import observations, plots
     from .fit import Fit
 
+    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    names = [n.strip() for n in args.params.split(",") if n.strip()]
+    bounds = parse_bounds(args.bounds, names)
+    check_landscape(args.landscape, args.landscape_factor, names)
     # float64 unless asked otherwise (--set precision="float32" is ~2x faster): a derivative
     # through tens of thousands of steps keeps more digits. (Float32 Jacobians were once NaN;
     # the cause, the wall pressure's num/den^2, is fixed: sphjax/boundaries.py.)
@@ -77,33 +94,28 @@ def main(args) -> int:
     if not any(s.split("=", 1)[0].strip() == "precision" for s in sets):
         sets.append('precision="float64"')
     cfg = case.load(args.case, sets)
-    for warning in case.warnings(cfg):
-        print(warning, file=sys.stderr)
-    if cfg["precision"] == "float64":
-        jax.config.update("jax_enable_x64", True)
     if Path(args.data).is_file():
         obs = observations.load(args.data, t_end=cfg["t_end"])
     else:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
-    names = [n.strip() for n in args.params.split(",") if n.strip()]
-    bounds = parse_bounds(args.bounds, names)
-    check_landscape(args.landscape, args.landscape_factor, names)
+    for warning in case.warnings(cfg):
+        log(warning)
+    if cfg["precision"] == "float64":   # only once the input is known good
+        jax.config.update("jax_enable_x64", True)
     fit = Fit(cfg, obs, names, loss=args.loss, window=args.window, bounds=bounds)
     out = Path(args.out or f"runs/{cfg['name']}_calibration")
     out.mkdir(parents=True, exist_ok=True)
-    print(f"calibrating {', '.join(names)} of {cfg['name']} ({fit.scene.n_fluid} particles) on "
-          f"{len(obs)} observations, {args.method}", file=sys.stderr)
+    log(f"calibrating {', '.join(names)} of {cfg['name']} ({fit.scene.n_fluid} particles) on "
+        f"{len(obs)} observations, {args.method}")
     res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=args.jacobian,
-                  log=lambda s: print(s, file=sys.stderr, flush=True))
+                  log=log)
     if args.landscape:
-        g0, g1, err = fit.landscape(res["fitted"], factor=args.landscape_factor,
-                                    n=args.landscape, log=lambda s: print(s, file=sys.stderr, flush=True))
-        res["landscape"] = dict(values_0=g0.tolist(), values_1=g1.tolist(),
-                                error=[[None if np.isnan(v) else v for v in r] for r in err.tolist()])
-    (out / "calibration.json").write_text(json.dumps(res, indent=2))
+        res["landscape"] = fit.landscape(res["fitted"], factor=args.landscape_factor,
+                                         n=args.landscape, log=log)
+    (out / "calibration.json").write_text(json.dumps(json_ready(res), indent=2, allow_nan=False))
     plots.all(res, obs, out)
     for n, v, s in zip(names, res["fitted"], res["standard_errors"]):
-        print(f"{n} = {v:.5g} +- {s:.2g}", file=sys.stderr)
-    print(f"error {res['error']:.4g} after {len(res['history'])} iterations, "
-          f"{res['wall_s']:.1f} s -> {out}", file=sys.stderr)
+        log(f"{n} = {v:.5g} +- {s:.2g}")
+    log(f"error {res['error']:.4g} after {len(res['history'])} iterations, "
+        f"{res['wall_s']:.1f} s -> {out}")
     return 0

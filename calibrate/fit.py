@@ -1,6 +1,6 @@
 """Fit driver: chosen Params fields (log-space, bounded) fitted to observations by
-Levenberg-Marquardt (residual Jacobian by jax.jacfwd) or Adam (jax.value_and_grad), with the
-Gauss-Newton covariance at the optimum and a loss landscape.
+Levenberg-Marquardt (residual Jacobian by jax.jacfwd or central differences) or Adam
+(jax.value_and_grad), with the Gauss-Newton covariance at the optimum and a loss landscape.
 
 Parameters are fitted in log-space, z = log p, and every step is projected back into the box
 [log lo, log hi] (default bounds [p0 / 100, 100 p0]). (A sigmoid map onto the box was tried
@@ -10,6 +10,7 @@ on the twin experiment, mu_B stuck at its lower bound from 1/3 of the truth.) Re
 """
 from __future__ import annotations
 
+import functools
 import time
 
 import jax
@@ -38,11 +39,13 @@ class FitError(RuntimeError):
 
 class Fit:
     def __init__(self, cfg, obs, names, *, loss="eq26", bounds=None, window=None,
-                 capacity_multiplier=2.0):
+                 capacity_multiplier=None):
+        allowed = ", ".join(k for k in PARAM_KEYS if k != "c0")
+        if not names:
+            raise CaseError(f"--params: expected one or more of {allowed}")
         for n in names:
             if n not in PARAM_KEYS or n == "c0":
-                raise CaseError(f"--params {n}: not a calibratable Params key; allowed: "
-                                f"{', '.join(k for k in PARAM_KEYS if k != 'c0')}")
+                raise CaseError(f"--params {n}: not a calibratable Params key; allowed: {allowed}")
         if loss not in ("eq26", "lsq"):
             raise CaseError(f"--loss {loss!r}: expected 'eq26' or 'lsq'")
         self.cfg, self.obs, self.names, self.loss_kind = cfg, obs, list(names), loss
@@ -50,19 +53,25 @@ class Fit:
         self.fields = [PARAM_KEYS[n] for n in names]
         dtype = jnp.dtype(self.scene.precision)
         p0 = np.array([float(getattr(self.params, f)) for f in self.fields])
+        for n, v in zip(self.names, p0):
+            if not v > 0:
+                raise CaseError(f"--params {n}: its case value {v:g} must be > 0 for a log-space "
+                                f"fit (start it with --set {n}=...)")
         # bounds: [[lo, hi]] per name, or {name: [lo, hi]} for some (the rest [p0 / 100, 100 p0])
         default = {n: [v / 100, v * 100] for n, v in zip(self.names, p0)}
         if isinstance(bounds, dict):
             bounds = [bounds.get(n, default[n]) for n in self.names]
         b = np.array(bounds if bounds is not None else [default[n] for n in self.names], float)
         self.lo, self.hi = jnp.asarray(np.log(b[:, 0]), dtype), jnp.asarray(np.log(b[:, 1]), dtype)
+        # the neighbour list is allocated once for the whole fit: generous headroom
+        if capacity_multiplier is None:
+            capacity_multiplier = max(2.0, cfg["neighbors.capacity_multiplier"])
         self.model = ForwardModel(self.scene, self.particles, obs, window=window,
                                   capacity_multiplier=capacity_multiplier)
         self.obs_v = jnp.asarray(obs.value, dtype)
         scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
         self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
         self.traces = 0  # incremented when the residual function is (re)traced
-        self._log = print  # progress lines (run() sets its own)
         self._vg = jax.jit(jax.value_and_grad(self._cost_aux, has_aux=True))
         self._jac = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
         self._res = jax.jit(self._residuals)
@@ -101,8 +110,8 @@ class Fit:
     @staticmethod
     def _check(aux, what):
         if bool(aux["overflow"]):
-            raise FitError(f"neighbour list overflowed during the {what}: raise the headroom "
-                               f"(capacity_multiplier) of the fit")
+            raise FitError(f"neighbour list overflowed during the {what}: raise the fit's "
+                           f"headroom, --set neighbors.capacity_multiplier=3 (the fit uses at least 2)")
         if bool(aux["unstable"]):
             raise FitError(f"the rollout went unstable during the {what}: narrow the bounds")
 
@@ -119,7 +128,7 @@ class Fit:
                        f"{', '.join(worst)}): {hint}")
 
     # the fit ---------------------------------------------------------------------------
-    def _jac_fd(self, z, step=FD_STEP):
+    def _jac_fd(self, z, step=FD_STEP, log=print):
         """Central finite-difference Jacobian in log-space (2 k + 1 forward runs): for rollouts
         whose exact derivative is dominated by chaos (measured on the Rondon collapse over 0.7 s:
         d cost / d log tau_B = +171 by jacfwd, -103 by a 1 % difference, -72 by 10 %), a
@@ -129,8 +138,11 @@ class Fit:
         cols = []
         for k in range(z.shape[0]):
             e = jnp.zeros_like(z).at[k].set(step)
-            cols.append((self._res(z + e)[0] - self._res(z - e)[0]) / (2 * step))
-            self._log(f"  finite-difference Jacobian: {self.names[k]} done, {2 * k + 3}/"
+            (r_hi, (_, a_hi)), (r_lo, (_, a_lo)) = self._res(z + e), self._res(z - e)
+            self._check(a_hi, "finite-difference Jacobian")
+            self._check(a_lo, "finite-difference Jacobian")
+            cols.append((r_hi - r_lo) / (2 * step))
+            log(f"  finite-difference Jacobian: {self.names[k]} done, {2 * k + 3}/"
                       f"{2 * z.shape[0] + 1} runs, {time.perf_counter() - t0:.0f} s")
         return jnp.stack(cols, axis=1), (r, aux)
 
@@ -140,7 +152,6 @@ class Fit:
         z = self.to_z(p_init if p_init is not None else
                       [float(getattr(self.params, f)) for f in self.fields])
         z_start = z
-        self._log = log
         hist = []
         t0 = time.perf_counter()
         n_grad = n_fwd = 0
@@ -152,7 +163,8 @@ class Fit:
             raise CaseError(f"--method {method!r}: expected 'lm' or 'adam'")
         if jacobian not in ("ad", "fd"):
             raise CaseError(f"--jacobian {jacobian!r}: expected 'ad' or 'fd'")
-        jac = self._jac if jacobian == "ad" else self._jac_fd
+        jac = self._jac if jacobian == "ad" else functools.partial(self._jac_fd, log=log)
+        fd_runs = 0 if jacobian == "ad" else 2 * z.shape[0] + 1  # forward runs per Jacobian
         state = init(z)
         J = None  # LM: the Jacobian at z, kept while trial steps are rejected
         rejected = 0
@@ -195,11 +207,11 @@ class Fit:
             self._check(aux, "fit")
             n_grad += 1
         unc = self.uncertainty(z, r, J)
-        return dict(names=self.names, method=method, jacobian=jacobian,
+        return dict(names=self.names, method=method, jacobian=jacobian, loss=self.loss_kind,
                     initial=[float(v) for v in self.to_params(z_start)],
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
-                    forward_evaluations=n_fwd,
+                    forward_evaluations=n_fwd + fd_runs * n_grad,
                     predictions=[float(v) for v in pred],
                     initial_predictions=[float(v) for v in (pred if pred0 is None else pred0)],
                     **unc)
@@ -221,10 +233,11 @@ class Fit:
                     correlation=corr.tolist(), sigma2=sigma2)
 
     def landscape(self, centre, factor=3.0, n=5, log=print):
-        """eq. 26 error on an n x n log grid of the first two parameters (factor around
-        `centre`): one vmapped forward run per row of n members, the same compiled function for
-        every row, progress after each; a member whose rollout overflowed or went unstable is
-        NaN. Returns (values_0, values_1, error[n, n])."""
+        """The error (eq. 26, or the RMS residual for loss='lsq') on an n x n log grid of the
+        first two parameters, centre / factor .. centre * factor: one vmapped forward run per
+        row of n members, the same compiled function for every row, progress after each.
+        Returns dict(values_0, values_1, error[n][n]), JSON-ready: None where a member's rollout
+        overflowed, went unstable or gave no finite error (each is named in the log)."""
         c = np.asarray(centre, float)
         g0 = np.geomspace(c[0] / factor, c[0] * factor, n)
         g1 = np.geomspace(c[1] / factor, c[1] * factor, n)
@@ -232,9 +245,7 @@ class Fit:
 
         def err(p0, p1):
             vals = jnp.concatenate([jnp.stack([p0, p1]), jnp.asarray(rest, p0.dtype)])
-            params = self.params.replace(**{f: vals[i] for i, f in enumerate(self.fields)})
-            pred, aux = self.model.forward(params)
-            r = self.rw * (pred - self.obs_v)
+            r, (_, aux) = self._residuals(jnp.log(vals))
             return jnp.sqrt(jnp.mean(r * r)), aux
 
         dt = self.lo.dtype
@@ -243,8 +254,10 @@ class Fit:
         t0 = time.perf_counter()
         for i, p0 in enumerate(g0):
             ei, aux = row(jnp.asarray(p0, dt), jnp.asarray(g1, dt))
-            bad = np.asarray(aux["overflow"], bool) | np.asarray(aux["unstable"], bool)
-            e[i] = np.where(bad, np.nan, np.asarray(ei))   # blank in the picture, named below
+            ei = np.asarray(ei, float)
+            bad = (np.asarray(aux["overflow"], bool) | np.asarray(aux["unstable"], bool)
+                   | ~np.isfinite(ei))
+            e[i] = np.where(bad, np.nan, ei)
             for p1 in g1[bad]:
                 log(f"landscape: no error at {self.names[0]} = {p0:.4g}, {self.names[1]} = "
                     f"{p1:.4g} (the rollout overflowed its neighbour list or went unstable)")
@@ -252,4 +265,5 @@ class Fit:
             log(f"landscape row {i + 1}/{n} ({self.names[0]} = {p0:.4g}): min error "
                 f"{np.nanmin(e[i], initial=np.inf):.4g}, {done:.0f} s, "
                 f"ETA {done / (i + 1) * (n - i - 1):.0f} s")
-        return g0, g1, e
+        return dict(values_0=g0.tolist(), values_1=g1.tolist(),
+                    error=[[None if np.isnan(v) else float(v) for v in r] for r in e])

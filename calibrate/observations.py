@@ -41,13 +41,13 @@ class Observations:
         return len(self.t)
 
 
-def _num(text, row, col, path):
+def _num(text, row, col, path):  # row: the file's line number
     try:
         v = float(text)
     except ValueError:
-        raise CaseError(f"{path}: row {row}, {col} = {text!r}: expected a number") from None
+        raise CaseError(f"{path}: line {row}, {col} = {text!r}: expected a number") from None
     if not np.isfinite(v):
-        raise CaseError(f"{path}: row {row}, {col} = {text!r}: expected a finite number")
+        raise CaseError(f"{path}: line {row}, {col} = {text!r}: expected a finite number")
     return v
 
 
@@ -56,30 +56,33 @@ def load(path, *, t_end: float | None = None) -> Observations:
     p = Path(path)
     if not p.is_file():
         raise CaseError(f"observation file {str(path)!r} not found")
-    lines = [ln for ln in p.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    rows = list(csv.reader(lines))
-    if not rows or [c.strip() for c in rows[0][:4]] != ["quantity", "t", "x", "value"]:
-        raise CaseError(f"{path}: header = {rows[0] if rows else ''!r}: expected "
+    numbered = [(i, ln) for i, ln in enumerate(p.read_text().splitlines(), start=1)
+                if ln.strip() and not ln.lstrip().startswith("#")]   # i: the file's line
+    rows = [(i, r) for (i, _), r in zip(numbered, csv.reader([ln for _, ln in numbered]))]
+    header = [c.strip() for c in rows[0][1]] if rows else []
+    if header not in (["quantity", "t", "x", "value"], ["quantity", "t", "x", "value", "weight"]):
+        raise CaseError(f"{path}: header = {','.join(header)!r}: expected "
                         f"'quantity,t,x,value[,weight]'")
     q, t, x, v, w = [], [], [], [], []
-    for i, r in enumerate(rows[1:], start=2):
+    span = f"0..{t_end:g} s" if t_end is not None else "t >= 0"
+    for i, r in rows[1:]:
         r = [c.strip() for c in r] + [""] * (5 - len(r))
         if r[0] not in QUANTITIES:
-            raise CaseError(f"{path}: row {i}, quantity = {r[0]!r}: expected one of "
+            raise CaseError(f"{path}: line {i}, quantity = {r[0]!r}: expected one of "
                             f"{', '.join(QUANTITIES)}")
         tt = _num(r[1], i, "t", path)
         if tt < 0 or (t_end is not None and tt > t_end + 1e-9):
-            raise CaseError(f"{path}: row {i}, t = {tt}: outside the simulated 0..{t_end} s "
+            raise CaseError(f"{path}: line {i}, t = {tt}: outside the simulated {span} "
                             f"(raise t_end with --set t_end=...)")
         if r[0] in NEEDS_X:
             xx = _num(r[2], i, "x", path)
         elif r[2]:
-            raise CaseError(f"{path}: row {i}, x = {r[2]!r}: must be empty for {r[0]}")
+            raise CaseError(f"{path}: line {i}, x = {r[2]!r}: must be empty for {r[0]}")
         else:
             xx = np.nan
         ww = _num(r[4], i, "weight", path) if r[4] else 1.0
         if ww <= 0:
-            raise CaseError(f"{path}: row {i}, weight = {ww}: expected a positive number")
+            raise CaseError(f"{path}: line {i}, weight = {ww}: expected a positive number")
         q.append(r[0]); t.append(tt); x.append(xx); v.append(_num(r[3], i, "value", path)); w.append(ww)
     if not q:
         raise CaseError(f"{path}: no observations")

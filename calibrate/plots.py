@@ -29,23 +29,24 @@ def all(res, obs, out):
 
 
 def landscape(res, path):
-    """log10 eq. 26 error over the grid (blank where a rollout failed), the start, the fit and
-    the grid's best point."""
+    """log10 error over the grid (blank where a rollout failed), the start, the fit and the
+    grid's best point."""
     L = res["landscape"]
     g0, g1 = np.asarray(L["values_0"]), np.asarray(L["values_1"])
-    err = np.array([[np.nan if v is None else v for v in r] for r in L["error"]], float)
+    err = np.array(L["error"], float)                       # None -> nan
+    what = "RMS residual" if res.get("loss") == "lsq" else "eq. 26 error"
     fig, ax = plt.subplots(figsize=(5.5, 4.5), constrained_layout=True)
-    cs = ax.contourf(g0, g1, np.log10(err).T, 20)
-    fig.colorbar(cs, ax=ax, label="log10 eq. 26 error")
+    if np.any(np.isfinite(err)):
+        cs = ax.contourf(g0, g1, np.log10(np.maximum(err, 1e-300)).T, 20)
+        fig.colorbar(cs, ax=ax, label=f"log10 {what}")
+        i, j = np.unravel_index(np.nanargmin(err), err.shape)
+        ax.plot(g0[i], g1[j], "wx", ms=9, label=f"best on the grid ({err[i, j]:.3g})")
     P0, P1 = np.meshgrid(g0, g1, indexing="ij")
     ax.plot(P0.ravel(), P1.ravel(), "k.", ms=2)
     ax.plot(*res["initial"][:2], "wo", mfc="none", ms=9, label="start")
     ax.plot(*res["fitted"][:2], "r*", ms=12, label=f"fit ({res['error']:.3g})")
-    if np.any(np.isfinite(err)):
-        i, j = np.unravel_index(np.nanargmin(err), err.shape)
-        ax.plot(g0[i], g1[j], "wx", ms=9, label=f"best on the grid ({err[i, j]:.3g})")
     ax.set(xscale="log", yscale="log", xlabel=res["names"][0], ylabel=res["names"][1],
-           title="loss landscape")
+           title=f"loss landscape ({what})")
     ax.legend(fontsize=8)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -18,3 +18,19 @@ def test_bad_bounds_one_line_error(bounds, message, capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1] == message and not any("Traceback" in e for e in err)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--params", ","], "error: --params: expected one or more of alpha, beta"),
+    (["--params", "beta"], "error: --params beta: its case value 0 must be > 0 for a log-space "
+                           "fit (start it with --set beta=...)"),
+    (["--landscape", "1"], "error: --landscape 1: expected 0 (none) or a grid of N >= 2"),
+    (["--landscape-factor", "1"], "error: --landscape-factor 1: expected a factor > 1"),
+])
+def test_bad_params_and_landscape_one_line_error(extra, message, capsys, tmp_path):
+    out = tmp_path / "fit"
+    argv = ["calibrate", "rondon_loose", "--data", "rondon_loose", "--out", str(out)] + extra
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith(message) and not any("Traceback" in e for e in err), err
+    assert not out.exists()

@@ -45,6 +45,5 @@ def test_bad_landscape_one_line_error(capsys, tmp_path):
             "--landscape", "4", "--out", str(tmp_path / "fit")]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1] == ("error: --landscape 4: expected 0 (none) or N >= 2 with two or more "
-                       "--params (got 1)")
+    assert err[-1] == "error: --landscape 4: needs two or more --params (got 1: sediment.tau_B)"
     assert not (tmp_path / "fit").exists()

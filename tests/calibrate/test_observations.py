@@ -24,19 +24,29 @@ def test_good_file_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("row, message", [
-    ("depth,0.1,0.05,0.08", "row 3, quantity = 'depth': expected one of sediment_height"),
-    ("sediment_height,abc,0.05,0.08", "row 3, t = 'abc': expected a number"),
-    ("sediment_height,5.0,0.05,0.08", "row 3, t = 5.0: outside the simulated 0..1.0 s"),
-    ("sediment_height,0.1,,0.08", "row 3, x = '': expected a number"),
-    ("water_front,0.1,0.3,0.08", "row 3, x = '0.3': must be empty for water_front"),
-    ("sediment_height,0.1,0.05,0.08,-1", "row 3, weight = -1.0: expected a positive number"),
+    ("depth,0.1,0.05,0.08", "line 4, quantity = 'depth': expected one of sediment_height"),
+    ("sediment_height,abc,0.05,0.08", "line 4, t = 'abc': expected a number"),
+    ("sediment_height,5.0,0.05,0.08", "line 4, t = 5.0: outside the simulated 0..1 s"),
+    ("sediment_height,0.1,,0.08", "line 4, x = '': expected a number"),
+    ("water_front,0.1,0.3,0.08", "line 4, x = '0.3': must be empty for water_front"),
+    ("sediment_height,0.1,0.05,0.08,-1", "line 4, weight = -1.0: expected a positive number"),
 ])
 def test_bad_rows_give_one_line_errors(tmp_path, row, message):
+    """The message names the file's own line (the comment line counts)."""
     p = tmp_path / "bad.csv"
-    p.write_text("quantity,t,x,value,weight\nsediment_height,0.1,0.05,0.08\n" + row + "\n")
+    p.write_text("# my lab, run 3\nquantity,t,x,value,weight\nsediment_height,0.1,0.05,0.08\n"
+                 + row + "\n")
     with pytest.raises(CaseError) as e:
         observations.load(p, t_end=1.0)
     assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_fifth_column_other_than_weight_is_refused(tmp_path):
+    p = tmp_path / "sigma.csv"
+    p.write_text("quantity,t,x,value,sigma\nsediment_height,0.1,0.05,0.08,0.01\n")
+    with pytest.raises(CaseError, match=r"header = 'quantity,t,x,value,sigma': expected "
+                                        r"'quantity,t,x,value\[,weight\]'"):
+        observations.load(p)
 
 
 def test_shipped_datasets_convert():
