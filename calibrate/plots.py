@@ -47,6 +47,10 @@ def landscape(res, path):
     ax.plot(*res["fitted"][:2], "r*", ms=12, label=f"fit ({res['error']:.3g})")
     ax.set(xscale="log", yscale="log", xlabel=res["names"][0], ylabel=res["names"][1],
            title=f"loss landscape ({what})")
+    ax.set_xticks(g0, [f"{v:.3g}" for v in g0], minor=False)   # the grid's own values
+    ax.set_yticks(g1, [f"{v:.3g}" for v in g1], minor=False)
+    ax.set_xticks([], minor=True)
+    ax.set_yticks([], minor=True)
     ax.legend(fontsize=8)
     fig.savefig(path, dpi=120)
     plt.close(fig)
