@@ -143,7 +143,7 @@ class Fit:
             self._check(a_lo, "finite-difference Jacobian")
             cols.append((r_hi - r_lo) / (2 * step))
             log(f"  finite-difference Jacobian: {self.names[k]} done, {2 * k + 3}/"
-                      f"{2 * z.shape[0] + 1} runs, {time.perf_counter() - t0:.0f} s")
+                f"{2 * z.shape[0] + 1} runs, {time.perf_counter() - t0:.0f} s")
         return jnp.stack(cols, axis=1), (r, aux)
 
     def run(self, *, method="lm", iters=20, p_init=None, lr=0.1, tol=1e-6, log=print,
