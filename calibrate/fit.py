@@ -236,7 +236,7 @@ class Fit:
         """The error (eq. 26, or the RMS residual for loss='lsq') on an n x n log grid of the
         first two parameters, centre / factor .. centre * factor: one vmapped forward run per
         row of n members, the same compiled function for every row, progress after each.
-        Returns dict(values_0, values_1, error[n][n]), JSON-ready: None where a member's rollout
+        Returns dict(values_0, values_1, error[n][n]) as lists: NaN where a member's rollout
         overflowed, went unstable or gave no finite error (each is named in the log)."""
         c = np.asarray(centre, float)
         g0 = np.geomspace(c[0] / factor, c[0] * factor, n)
@@ -265,5 +265,4 @@ class Fit:
             log(f"landscape row {i + 1}/{n} ({self.names[0]} = {p0:.4g}): min error "
                 f"{np.nanmin(e[i], initial=np.inf):.4g}, {done:.0f} s, "
                 f"ETA {done / (i + 1) * (n - i - 1):.0f} s")
-        return dict(values_0=g0.tolist(), values_1=g1.tolist(),
-                    error=[[None if np.isnan(v) else float(v) for v in r] for r in e])
+        return dict(values_0=g0.tolist(), values_1=g1.tolist(), error=e.tolist())

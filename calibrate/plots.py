@@ -33,7 +33,7 @@ def landscape(res, path):
     grid's best point."""
     L = res["landscape"]
     g0, g1 = np.asarray(L["values_0"]), np.asarray(L["values_1"])
-    err = np.array(L["error"], float)                       # None -> nan
+    err = np.array(L["error"], float)   # NaN (or null, read back from JSON): a failed member
     what = "RMS residual" if res.get("loss") == "lsq" else "eq. 26 error"
     fig, ax = plt.subplots(figsize=(5.5, 4.5), constrained_layout=True)
     if np.any(np.isfinite(err)):
