@@ -27,10 +27,11 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
     jb = idx[n_fluid:]
     fluid = jb < n_fluid
     jc = jnp.where(fluid, jb, 0)
-    r = position[n_fluid:, None, :] - position[jc]
-    q = jnp.sqrt(jnp.sum(r * r, axis=-1)) / h
+    rx = position[n_fluid:, None, 0] - position[jc, 0]
+    ry = position[n_fluid:, None, 1] - position[jc, 1]
+    q = jnp.sqrt(rx * rx + ry * ry) / h
     w = jnp.where(fluid, kernels.w(q, h), 0.0)
-    num = jnp.sum(w * (p[jc] - rho[jc] * gravity * r[..., 1]), axis=1)
+    num = jnp.sum(w * (p[jc] - rho[jc] * gravity * ry), axis=1)
     # EPS_SUPPORT W(0) in the denominator fades p_b to 0 as the last fluid neighbour leaves the
     # support (relative bias 1e-6 otherwise). A bare num / den has the derivative num / den^2,
     # which overflows float32 when one neighbour sits at the support's edge (den ~ 1e-20):
@@ -43,23 +44,23 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
 
 def wall_continuity(pairs, f):
     """Density rate from the boundary neighbours (eq. 12 over the wall rows): a particle moving
-    into a wall is compressed by it. kg/m^3/s, (Nf,)."""
-    return jnp.sum(f.mass[pairs.j] * jnp.sum(pairs.v * pairs.gradw_wall, axis=-1), axis=1)
+    into a wall is compressed by it. Pair expression (Nf, K), kg/m^3/s once summed."""
+    return pairs.gather(f.mass) * pairs.f_wall * (pairs.vx * pairs.rx + pairs.vy * pairs.ry)
 
 
 def wall_friction(pairs, f, n_fluid: int, h: float):
     """No-slip walls: eq. 10 over the boundary neighbours, which move at the wall (gate) velocity
-    and take the fluid particle's own viscosity (mu_b = mu_i). Acceleration, m/s^2, (Nf, 2).
+    and take the fluid particle's own viscosity (mu_b = mu_i). Pair expression (x, y), m/s^2.
     Without it the walls are free-slip, and a viscous slump slides over the floor as a plug
     (measured: the Birnbaum suspension reached the far wall in 0.6 s instead of creeping)."""
     from .physics import viscosity
 
-    mu_i = jnp.broadcast_to(f.mu[:n_fluid, None], pairs.j.shape)
-    return viscosity.laminar(pairs, f, n_fluid, h, gradw=pairs.gradw_wall, mu_j=mu_i)
+    return viscosity.laminar(pairs, f, n_fluid, h, grad_f=pairs.f_wall, mu_j=pairs.own(f.mu))
 
 
 def wall_support(pairs, f, n_fluid: int):
-    """Pressure gradient from the boundary particles, m/s^2, (Nf, 2) (sphjax's addition).
+    """Pressure gradient from the boundary particles, pair expression (x, y), m/s^2 (sphjax's
+    addition).
 
     The two boundary rows sit where the missing fluid rows would be; with the pressure of
     `wall_pressure` (and the density the EOS gives it, in f.p and f.rho) they enter eq. 6 as
@@ -71,25 +72,24 @@ def wall_support(pairs, f, n_fluid: int):
     E_k ~ 0.03 J/m (mean |v| ~ 1 cm/s). The repulsion stays as the paper's guard.
     """
     pr = f.p / (f.rho * f.rho)
-    bracket = pr[:n_fluid, None] + pr[pairs.j]
-    return -jnp.sum((f.mass[pairs.j] * bracket)[..., None] * pairs.gradw_wall, axis=1)
+    coef = -pairs.gather(f.mass) * (pairs.own(pr) + pairs.gather(pr)) * pairs.f_wall
+    return coef * pairs.rx, coef * pairs.ry
 
 
 def repulsion(pairs, normal, params, dp: float, *, two_sided=None):
-    """Acceleration from all boundary neighbours, m/s^2, (Nf, 2). normal: (N, 2).
+    """Acceleration from the boundary neighbours, pair expression (x, y), m/s^2. normal: (N, 2).
 
     two_sided: (N,) bool or None; such particles (the gate, a thin plate with fluid on both
     sides once lifted) push along +n or -n, whichever side the fluid particle is on."""
-    n = normal[pairs.j]
-    t = jnp.stack([-n[..., 1], n[..., 0]], axis=-1)
-    y = jnp.sum(pairs.r * n, axis=-1)
+    nx, ny = pairs.gather(normal[:, 0]), pairs.gather(normal[:, 1])
+    y = pairs.rx * nx + pairs.ry * ny
+    x = jnp.abs(pairs.ry * nx - pairs.rx * ny)  # |r . t|, t = (-n_y, n_x)
     if two_sided is not None:
-        flip = two_sided[pairs.j] & (y < 0.0)
-        n = jnp.where(flip[..., None], -n, n)
-        y = jnp.where(flip, -y, y)
-    x = jnp.abs(jnp.sum(pairs.r * t, axis=-1))
+        flip = pairs.gather(two_sided) & (y < 0.0)
+        sign = jnp.where(flip, -1.0, 1.0).astype(y.dtype)
+        nx, ny, y = sign * nx, sign * ny, sign * y
     px = jnp.where(x < dp, 0.5 * (1.0 + jnp.cos(jnp.pi * jnp.minimum(x, dp) / dp)), 0.0)
     q = jnp.clip(y / dp, Q_MIN, 1.0)
     ry = params.wall_A * (1.0 - q) / jnp.sqrt(q)
     mag = jnp.where(pairs.wall, px * ry, 0.0)
-    return jnp.sum(mag[..., None] * n, axis=1)
+    return mag * nx, mag * ny

@@ -40,6 +40,8 @@ SCHEMA = {
     "eps_xsph": ("float", 0.5, (0.0, 1.0)),
     "gravity": ("float", 9.81, NONNEG),
     "cfl": ("float", 0.25, POS),
+    "integrator": ("str", "predictor_corrector", ("predictor_corrector", "verlet")),
+    "stop_after_excluded": ("float", 0.01, (0.0, 1.0)),
     "precision": ("str", "float32", ("float32", "float64")),
     "tank.length": ("float", None, POS),
     "tank.height": ("float", None, POS),
@@ -50,6 +52,8 @@ SCHEMA = {
     "physics.artificial_viscosity": ("bool", True, None),
     "physics.laminar_viscosity": ("bool", True, None),
     "physics.xsph": ("bool", True, None),
+    "physics.density_diffusion": ("str", "none", ("none", "molteni", "fourtakas")),
+    "physics.delta": ("float", 0.1, NONNEG),
     "wall.A": ("float", 0.0, NONNEG),  # 0: Monaghan & Kos scaling 0.01 c0^2 / h
     "wall.mirror_pressure": ("bool", True, None),
     "neighbors.skin_over_dp": ("float", 0.3, NONNEG),
@@ -319,7 +323,7 @@ def params_of(cfg, dtype="float32") -> Params:
                 mu_max=cfg["sediment.mu_max"], mu_0=cfg["sediment.mu_0"],
                 cross_K=cfg["sediment.cross_K"], cross_m=cfg["sediment.cross_m"],
                 hb_K=cfg["sediment.K"], hb_n=cfg["sediment.n"], hb_m=cfg["sediment.m_reg"],
-                gate_speed=cfg["gate.speed"] or 0.0)
+                gate_speed=cfg["gate.speed"] or 0.0, delta=cfg["physics.delta"])
     return Params(**{k: jnp.asarray(v, dtype) for k, v in vals.items()})
 
 
@@ -441,11 +445,14 @@ def build(cfg):
         gate=cfg["gate"],
         skin=cfg["neighbors.skin_over_dp"] * dp,
         capacity_multiplier=cfg["neighbors.capacity_multiplier"],
-        origin=(-margin, -margin), box=(L + 2 * margin, H + 2 * margin),
-        cfl=cfg["cfl"], precision=cfg["precision"])
+        origin=(-margin, -margin), box=(L + 2 * margin, H + margin + PARKING * h),
+        cfl=cfg["cfl"], precision=cfg["precision"],
+        density_diffusion=cfg["physics.density_diffusion"], integrator=cfg["integrator"],
+        tank=(L, H), stop_after_excluded=cfg["stop_after_excluded"])
     return scene, particles, params_of(cfg, cfg["precision"])
 
 
 MIN_DT = 1e-7  # s: below this an explicit run is refused (a too-high viscosity cap)
 MAX_VISCOUS_SLOWDOWN = 100.0  # a viscosity cap may shrink dt this much below the acoustic step
 SUPPORT_MARGIN = 2.0  # neighbour-search box = tank + one kernel support (2h) on every side
+PARKING = 4.0  # ... and 4h above the tank: excluded particles are parked there (step.py)

@@ -27,7 +27,7 @@ PARAM_KEYS = {"alpha": "alpha", "beta": "beta", "eps_xsph": "eps_xsph", "water.m
               "gravity": "gravity", "wall.A": "wall_A", "sediment.mu_B": "mu_B",
               "sediment.tau_B": "tau_B", "sediment.mu_max": "mu_max", "sediment.mu_0": "mu_0",
               "sediment.cross_K": "cross_K", "sediment.cross_m": "cross_m", "sediment.K": "hb_K",
-              "sediment.n": "hb_n", "sediment.m_reg": "hb_m", "gate.speed": "gate_speed",
+              "sediment.n": "hb_n", "sediment.m_reg": "hb_m", "gate.speed": "gate_speed", "physics.delta": "delta",
               "c0": "c0"}
 
 AXIS = "ensemble"  # the mesh axis and the vmap axis of the members

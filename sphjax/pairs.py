@@ -1,15 +1,25 @@
-"""Pair geometry computed once per rate evaluation and shared by every physics term.
+"""Pair geometry computed once per rate evaluation and shared by every physics term, and the one
+reduction over the neighbour slots that turns the terms' pair expressions into rates.
 
-For the Nf fluid rows of the neighbour list (fluid particles come first in every array):
-  j      (Nf, K) neighbour index (N marks an empty slot)
-  fluid  (Nf, K) bool, slot holds a fluid neighbour within the kernel support
-  wall   (Nf, K) bool, slot holds a boundary (wall or gate) neighbour
-  r      (Nf, K, 2) r_ij = r_i - r_j, m
-  r2     (Nf, K) |r_ij|^2, m^2
-  w      (Nf, K) W_ij, 1/m^2 (zero outside the fluid mask)
-  gradw  (Nf, K, 2) grad_i W_ij, 1/m^3 (zero outside the fluid mask)
-  gradw_wall (Nf, K, 2) grad_i W_ib for boundary neighbours within the support (else zero)
-  v      (Nf, K, 2) v_ij = v_i - v_j, m/s
+Every array is (Nf, K), one row per fluid particle (fluid particles come first in every array),
+one column per slot of the neighbour list, components kept apart (x and y are separate arrays,
+"structure of arrays"): XLA then compiles the whole pass into elementwise loops plus one
+reduction, where (Nf, K, 2) arrays cost a reduction over the size-2 axis for every dot product.
+
+  j      neighbour index (empty slots point at particle 0 and are masked out)
+  fluid  bool, a fluid neighbour within the kernel support (2h)
+  wall   bool, a boundary (wall or gate) neighbour in the list (repulsion reaches it at any q)
+  rx, ry r_ij = r_i - r_j, m
+  r2     |r_ij|^2, m^2
+  w      W_ij on fluid pairs, else 0, 1/m^2
+  f      F_ij = (dW/dr)/r on fluid pairs, else 0, 1/m^4: grad_i W_ij = r_ij F_ij
+  f_wall F_ib on boundary neighbours within the support, else 0, 1/m^4
+  vx, vy v_ij = v_i - v_j, m/s
+
+A term returns its pair expression: a (Nf, K) array for a scalar rate (density), a pair
+(x, y) of them for a vector rate (acceleration). `reduce_slots` sums any number of them over the
+slots. Excluded particles (State.active false) need no mask: they are parked out of every
+other particle's reach (step.parking_positions).
 """
 from __future__ import annotations
 
@@ -24,15 +34,26 @@ from . import kernels
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Pairs:
+    i: jax.Array
     j: jax.Array
     fluid: jax.Array
     wall: jax.Array
-    r: jax.Array
+    rx: jax.Array
+    ry: jax.Array
     r2: jax.Array
     w: jax.Array
-    gradw: jax.Array
-    gradw_wall: jax.Array
-    v: jax.Array
+    f: jax.Array
+    f_wall: jax.Array
+    vx: jax.Array
+    vy: jax.Array
+
+    def gather(self, a):
+        """a (N,) per particle -> (B, K), the neighbour's value in each slot."""
+        return a[self.j]
+
+    def own(self, a):
+        """a (N,) per particle -> (B, 1), the row's own value, broadcast against the slots."""
+        return a[self.i][:, None]
 
 
 def safe_norm(r2):
@@ -41,21 +62,53 @@ def safe_norm(r2):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
 
 
-def build(position, velocity, idx, *, n_fluid: int, h: float) -> Pairs:
-    """Pair quantities for the fluid rows of a Dense neighbour list `idx` (N, K)."""
+def build(position, velocity, idx, *, n_fluid: int, h: float, rows=None) -> Pairs:
+    """Pair quantities for fluid rows of a Dense neighbour list `idx` (N, K).
+
+    rows: (B,) indices of the fluid particles to build (default all, B = Nf)."""
     n = position.shape[0]
-    j = idx[:n_fluid]
+    i = jnp.arange(n_fluid) if rows is None else rows
+    j = idx[i]
     valid = j < n
     jc = jnp.where(valid, j, 0)
-    r = position[:n_fluid, None, :] - position[jc]
-    r2 = jnp.sum(r * r, axis=-1)
+    x, y = position[:, 0], position[:, 1]
+    rx = x[i][:, None] - x[jc]
+    ry = y[i][:, None] - y[jc]
+    r2 = rx * rx + ry * ry
     q = safe_norm(r2) / h
-    fluid = valid & (j < n_fluid) & (q < kernels.SUPPORT)
+    inside = valid & (q < kernels.SUPPORT)
+    fluid = inside & (j < n_fluid)
     wall = valid & (j >= n_fluid)
-    w = jnp.where(fluid, kernels.w(q, h), 0.0)
     f = kernels.f_over_r(q, h)
-    gradw = r * jnp.where(fluid, f, 0.0)[..., None]
-    gradw_wall = r * jnp.where(wall & (q < kernels.SUPPORT), f, 0.0)[..., None]
-    v = velocity[:n_fluid, None, :] - velocity[jc]
-    return Pairs(j=jc, fluid=fluid, wall=wall, r=r, r2=r2, w=w, gradw=gradw,
-                 gradw_wall=gradw_wall, v=v)
+    u, v = velocity[:, 0], velocity[:, 1]
+    return Pairs(i=i, j=jc, fluid=fluid, wall=wall, rx=rx, ry=ry, r2=r2,
+                 w=jnp.where(fluid, kernels.w(q, h), 0.0), f=jnp.where(fluid, f, 0.0),
+                 f_wall=jnp.where(wall & inside, f, 0.0),
+                 vx=u[i][:, None] - u[jc], vy=v[i][:, None] - v[jc])
+
+
+def reduce_slots(*exprs):
+    """Sum pair expressions over the slots.
+
+    exprs: (B, K) arrays, or (x, y) pairs of them, or None (a term the scene does not trace:
+    skipped). Returns the sums in the same order and form ((B,) or ((B,), (B,))). The terms of
+    one rate are added slot by slot first (`add`), so each rate is one reduction."""
+    out = []
+    for e in exprs:
+        if e is None:
+            out.append(None)
+        elif isinstance(e, tuple):
+            out.append(tuple(jnp.sum(c, axis=1) for c in e))
+        else:
+            out.append(jnp.sum(e, axis=1))
+    return out
+
+
+def add(*exprs):
+    """Sum of pair expressions (scalar or (x, y)), skipping None."""
+    exprs = [e for e in exprs if e is not None]
+    if not exprs:
+        return None
+    if isinstance(exprs[0], tuple):
+        return tuple(sum(e[c] for e in exprs) for c in range(len(exprs[0])))
+    return sum(exprs)

@@ -27,25 +27,42 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
     """Run `n_steps` steps with lax.scan. Returns ((state, nbrs, report), observations).
 
     report: min_dt_bound (), first_bad_step () int (-1: none), first_bad (): particle index.
+    With exclusion on (state.active set), a bad particle is excluded, not fatal: first_bad_step
+    is then the first exclusion, and report["excluded"] holds, per fluid particle, the time
+    (inf: not excluded in these steps), x, y, |v| and rho/rho0 at its exclusion.
     observe(state) -> pytree is stacked over steps (None: nothing is stored).
     checkpoint: wrap the step in jax.checkpoint (reverse-mode memory O(state) per step).
+    A one-evaluation scheme's state is primed here when it carries no rates yet (step.prime).
     """
+    prime = getattr(step, "prime", None)
+    if prime is not None:
+        state = prime(state, params, nbrs)
     body_step = jax.checkpoint(step) if checkpoint else step
 
     def body(carry, k):
         st, nb, rep = carry
         st, nb, diag = body_step(st, params, nb)
         newly = diag["bad"] & (rep["first_bad_step"] < 0)
-        rep = dict(
+        new_rep = dict(
             min_dt_bound=jnp.minimum(rep["min_dt_bound"], diag["dt_bound"]),
             first_bad_step=jnp.where(newly, k, rep["first_bad_step"]),
             first_bad=jnp.where(newly, diag["first_bad"], rep["first_bad"]),
         )
+        if "excluded" in rep:
+            now = diag["newly_excluded"]
+            seen = dict(time=jnp.broadcast_to(st.time, now.shape), **diag["excluded_where"])
+            new_rep["excluded"] = {key: jnp.where(now, seen[key], a)
+                                   for key, a in rep["excluded"].items()}
         out = observe(st) if observe is not None else None
-        return (st, nb, rep), out
+        return (st, nb, new_rep), out
 
-    rep0 = dict(min_dt_bound=jnp.asarray(jnp.inf, state.density.dtype),
+    dtype = state.density.dtype
+    rep0 = dict(min_dt_bound=jnp.asarray(jnp.inf, dtype),
                 first_bad_step=jnp.asarray(-1, jnp.int32), first_bad=jnp.asarray(0, jnp.int32))
+    if state.active is not None:
+        nf = int(step.n_fluid) if hasattr(step, "n_fluid") else state.active.shape[0]
+        rep0["excluded"] = {key: jnp.full((nf,), jnp.inf if key == "time" else jnp.nan, dtype)
+                            for key in ("time", "x", "y", "speed", "rho_ratio")}
     return jax.lax.scan(body, (state, nbrs, rep0), jnp.arange(n_steps, dtype=jnp.int32))
 
 
@@ -63,11 +80,14 @@ def make_chunk(step, n_steps: int):
 
 
 def initial_state(scene, particles) -> State:
+    """The state at t = 0; `active` all true when the scene excludes stray particles
+    (scene.stop_after_excluded > 0), else None (a bad particle stops the run)."""
     dt = jnp.dtype(scene.precision)
+    active = jnp.ones(scene.n_total, bool) if scene.stop_after_excluded > 0 else None
     return State(position=jnp.asarray(particles.position, dt),
                  velocity=jnp.asarray(particles.velocity, dt),
                  density=jnp.asarray(particles.density, dt),
-                 time=jnp.asarray(0.0, dt))
+                 time=jnp.asarray(0.0, dt), active=active)
 
 
 def allocate(search, state, nbrs=None, *, attempt: int = 0):
@@ -104,9 +124,12 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     chunk = make_chunk(step, scene.steps_per_frame)
     state = initial_state(scene, particles)
     nbrs = allocate(search, state) if nbrs is None else nbrs
+    if getattr(step, "prime", None) is not None:  # one-evaluation schemes: rates at t = 0
+        state = jax.jit(step.prime)(state, params, nbrs)
     if on_frame:
         on_frame(0, state)
     n_realloc, worst_ratio, compile_s = 0, 0.0, None
+    exclusions = []
     t_start = _time.perf_counter()
     run_s = 0.0
     for k in range(1, scene.n_frames + 1):
@@ -131,10 +154,13 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             compile_s = dt_chunk
         else:
             run_s += dt_chunk
-        if bad_step >= 0:
+        if bad_step >= 0 and "excluded" not in rep:
             step_no = (k - 1) * scene.steps_per_frame + bad_step + 1
             raise Unstable(describe_bad(scene, particles, new, int(rep["first_bad"]), step_no,
                                         step_no * scene.dt))
+        if bad_step >= 0:
+            _record_exclusions(scene, particles, rep["excluded"], exclusions, k, bad_step,
+                               stream if progress else None)
         state, nbrs = new, new_nbrs
         worst_ratio = max(worst_ratio, scene.dt / float(rep["min_dt_bound"]))
         if on_frame:
@@ -149,7 +175,35 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         steps=n_steps, wall_s=_time.perf_counter() - t_start, first_chunk_s=compile_s,
         particle_steps_per_s=(scene.n_fluid * timed_steps / run_s) if run_s > 0 else float("nan"),
         worst_dt_ratio=worst_ratio, reallocations=n_realloc,
-        neighbor_capacity=int(nbrs.idx.shape[1]), final_state=state)
+        neighbor_capacity=int(nbrs.idx.shape[1]), final_state=state,
+        excluded=len(exclusions), exclusions=exclusions)
+
+
+def _record_exclusions(scene, particles, excluded, records, frame, bad_step, stream):
+    """Append the chunk's exclusions (particle, phase, time, place, why) to `records`, print
+    them, and raise Unstable once more than scene.stop_after_excluded of the fluid is lost."""
+    ex = {key: np.asarray(a) for key, a in excluded.items()}
+    for i in np.flatnonzero(np.isfinite(ex["time"])):
+        records.append(dict(particle=int(i), phase=Phase(int(particles.phase[i])).name.lower(),
+                            time=float(ex["time"][i]), x=float(ex["x"][i]), y=float(ex["y"][i]),
+                            speed=float(ex["speed"][i]), rho_ratio=float(ex["rho_ratio"][i])))
+        if stream is not None:
+            r = records[-1]
+            print(f"\nexcluded particle {r['particle']} ({r['phase']}) at t = {r['time']:.5f} s, "
+                  f"x = {r['x']:.4g} m, y = {r['y']:.4g} m, |v| = {r['speed']:.4g} m/s, "
+                  f"rho/rho0 = {r['rho_ratio']:.4g} ({len(records)} excluded so far)", file=stream)
+    limit = scene.stop_after_excluded * scene.n_fluid
+    if len(records) > limit:
+        first = next(r for r in records if r["particle"] == int(np.nanargmin(ex["time"])))
+        step_no = (frame - 1) * scene.steps_per_frame + bad_step + 1
+        raise Unstable(
+            f"unstable at step {step_no} (t = {step_no * scene.dt:.5f} s): particle "
+            f"{first['particle']} ({first['phase']}) at x = {first['x']:.4g} m, y = "
+            f"{first['y']:.4g} m has |v| = {first['speed']:.4g} m/s, rho/rho0 = "
+            f"{first['rho_ratio']:.4g}, the first of {len(records)} fluid particles excluded, "
+            f"more than stop_after_excluded = {scene.stop_after_excluded:g} of {scene.n_fluid}; "
+            f"lower `cfl` "
+            f"(now {scene.cfl}) or dp, or raise `c0`/`alpha`")
 
 
 def _progress(scene, k, run_s, t_start, stream):

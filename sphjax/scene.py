@@ -32,6 +32,10 @@ class Scene:
     origin: tuple = (0.0, 0.0)   # lower-left corner of the neighbour-search box, m
     box: tuple = (1.0, 1.0)      # size of the neighbour-search box, m
     cfl: float = 0.25            # safety factor of eq. 19-21
+    density_diffusion: str = "none"  # "none" | "molteni" | "fourtakas" (physics/density_diffusion.py)
+    integrator: str = "predictor_corrector"  # or "verlet", one evaluation per step (integrate.py)
+    tank: tuple | None = None    # (length, height) m: the walls' inside, for the exclusion test
+    stop_after_excluded: float = 0.0  # > 0: exclude bad particles, stop past this fraction of the fluid
     precision: str = "float32"
 
     @property

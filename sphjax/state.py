@@ -30,12 +30,19 @@ class State:
 
     position (N, 2) m, velocity (N, 2) m/s, density (N,) kg/m^3, time () s.
     Boundary rows of velocity are the wall/gate velocity; their density stays rho0.
+    active (N,) bool: false for a fluid particle taken out of the computation (it left the tank
+    or its density range, outran c0 or went non-finite; step.py parks it inside the search box
+    and pairs.py masks it out of every term). None: the step never excludes (all active).
+    rates: the last rate evaluation (dr/dt, dv/dt, drho/dt of the fluid rows), carried by the
+    one-evaluation schemes (integrate.velocity_verlet); None for the predictor-corrector.
     """
 
     position: jax.Array
     velocity: jax.Array
     density: jax.Array
     time: jax.Array
+    active: jax.Array | None = None
+    rates: tuple | None = None
 
     def replace(self, **kw) -> "State":
         return dataclasses.replace(self, **kw)
@@ -56,6 +63,7 @@ class Params:
     mu_0, cross_K, cross_m   Cross law (eq. 25): zero-shear viscosity Pa s, K s, exponent m
     hb_K, hb_n, hb_m      Herschel-Bulkley-Papanastasiou: consistency Pa s^n, index n, m_reg s
     gate_speed            upward speed of the gate, m/s
+    delta                 density-diffusion coefficient (delta-SPH), - (0.1 usual)
     (a field the scene does not use is carried but never read: it costs nothing)
     """
 
@@ -76,6 +84,7 @@ class Params:
     hb_n: jax.Array
     hb_m: jax.Array
     gate_speed: jax.Array
+    delta: jax.Array
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)

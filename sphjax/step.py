@@ -6,12 +6,14 @@ fluid rows; boundary rows follow their prescribed motion (walls fixed, the gate 
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import boundaries, integrate, pairs as pairs_mod
 from .neighbors import NeighborSearch
-from .physics import Fields, continuity, eos, pressure, rheology, viscosity, xsph
+from .physics import (Fields, continuity, density_diffusion, eos, pressure, rheology,
+                      viscosity, xsph)
 from .state import Phase, State
 
 CONTINUITY = {"eq12": continuity.single_phase, "eq13": continuity.two_phase}
@@ -41,9 +43,13 @@ def make_boundary_motion(scene, particles):
 
 
 def make_rates(scene, particles, boundary_motion=None):
-    """rates(y, t, params, idx) for y = (position, velocity, density) of the fluid rows.
+    """rates(y, t, params, idx) for y = (position, velocity, density) of the fluid
+    rows -> ((dr/dt, dv/dt, drho/dt), aux).
 
-    boundary_motion: the scene's `make_boundary_motion` (built here when not given)."""
+    Every term of the scene contributes its pair expression and all of them are summed over the
+    neighbour slots in one pass (`pairs.reduce_slots`); the velocity gradient of the rheology
+    and the boundary pressure need their own passes first. boundary_motion: the scene's `make_boundary_motion`
+    (built here when not given)."""
     nf, h, dp = scene.n_fluid, scene.h, scene.dp
     dtype = jnp.dtype(scene.precision)
     mass = jnp.asarray(particles.mass, dtype)
@@ -51,10 +57,14 @@ def make_rates(scene, particles, boundary_motion=None):
     normal = jnp.asarray(particles.normal, dtype)
     two_sided = jnp.asarray(particles.phase == Phase.GATE) if scene.gate else None
     sediment = jnp.asarray(particles.phase[:nf] == Phase.SEDIMENT)
+    phase = jnp.asarray(particles.phase)
     boundary_motion = boundary_motion or make_boundary_motion(scene, particles)
     wall_rho = rho0[nf:]
     cont = CONTINUITY[scene.continuity]
     press = PRESSURE[scene.pressure]
+    diffusion = scene.density_diffusion != "none"
+
+    rows_pass = lambda fn, n_rows: fn(jnp.arange(n_rows))  # one pass over every row
 
     def rates(y, t, params, idx):
         pos_f, vel_f, rho_f = y
@@ -62,7 +72,7 @@ def make_rates(scene, particles, boundary_motion=None):
         pos = jnp.concatenate([pos_f, wall_pos])
         vel = jnp.concatenate([vel_f, wall_vel])
         rho = jnp.concatenate([rho_f, wall_rho])
-        pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h)
+        pairs_of = lambda rows: pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h, rows=rows)
         p = eos.pressure(rho, rho0, params.c0)
         if scene.wall_pressure:
             p_wall = boundaries.wall_pressure(pos, p, rho, idx, n_fluid=nf, h=h,
@@ -73,31 +83,44 @@ def make_rates(scene, particles, boundary_motion=None):
         if scene.laminar_viscosity:
             mu_f = jnp.full_like(rho_f, params.mu_water)
             if scene.sediment_law is not None:
-                gdot = rheology.shear_rate(rheology.velocity_gradient(pr, f, nf))
-                mu_s = rheology.effective_viscosity(scene.sediment_law, gdot, params)
-                mu_f = jnp.where(sediment, mu_s, mu_f)
+                @jax.named_scope("rheology")
+                def sediment_mu(rows):  # its own pass: every pair term needs mu_j
+                    gdot = rheology.shear_rate(rheology.velocity_gradient(pairs_of(rows), f, nf))
+                    return rheology.effective_viscosity(scene.sediment_law, gdot, params)
+                mu_f = jnp.where(sediment, rows_pass(sediment_mu, nf), mu_f)
             f = Fields(rho=rho, p=p, c=f.c, mass=mass,
                        mu=jnp.concatenate([mu_f, jnp.full_like(wall_rho, params.mu_water)]))
 
-        drho = cont(pr, f, nf)
-        m = viscosity.m_ij(pr, h)
-        pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
-        acc = press(pr, f, pi, nf)
-        if scene.laminar_viscosity:
-            acc = acc + viscosity.laminar(pr, f, nf, h)
-        acc = acc + boundaries.repulsion(pr, normal, params, dp, two_sided=two_sided)
-        if scene.wall_pressure:
-            acc = acc + boundaries.wall_support(pr, f, nf)
-            if scene.laminar_viscosity:
-                acc = acc + boundaries.wall_friction(pr, f, nf, h)
-            drho = drho + boundaries.wall_continuity(pr, f)
+        def pair_terms(rows):
+            """The rates of `rows` (B,): every term's pair expression, one reduction each."""
+            pr = pairs_of(rows)
+            m = viscosity.m_ij(pr, h)
+            pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
+            lam, walls = scene.laminar_viscosity, scene.wall_pressure
+            same = (pr.own(phase) == pr.gather(phase)) if scene.sediment_law else None
+            acc, drho, corr = pairs_mod.reduce_slots(
+                pairs_mod.add(press(pr, f, pi, nf),
+                              viscosity.laminar(pr, f, nf, h) if lam else None,
+                              boundaries.repulsion(pr, normal, params, dp, two_sided=two_sided),
+                              boundaries.wall_support(pr, f, nf) if walls else None,
+                              boundaries.wall_friction(pr, f, nf, h) if walls and lam else None),
+                pairs_mod.add(cont(pr, f, nf),
+                              boundaries.wall_continuity(pr, f) if walls else None,
+                              jax.named_scope("density_diffusion")(density_diffusion.diffusion)(
+                                  scene.density_diffusion, pr, f, params, nf, h, rho0=rho0,
+                                  y=pos[:, 1], same_phase=same) if diffusion else None),
+                xsph.correction(pr, f, params, nf) if scene.xsph else None)
+            corr = jnp.stack(corr, axis=-1) if corr is not None else None
+            return jnp.stack(acc, axis=-1), drho, corr, jnp.max(jnp.abs(m), axis=1, initial=0.0)
+
+        acc, drho, corr, max_m = rows_pass(pair_terms, nf)
         acc = acc.at[:, 1].add(-params.gravity)
-        drdt = vel_f + xsph.correction(pr, f, params, nf) if scene.xsph else vel_f
+        drdt = vel_f + corr if scene.xsph else vel_f
 
         aux = dict(
             max_accel=jnp.max(jnp.linalg.norm(acc, axis=-1)),
             max_c=jnp.max(f.c[:nf]),
-            max_m=jnp.max(jnp.abs(m), initial=0.0),
+            max_m=jnp.max(max_m),
             min_rho_over_mu=jnp.min(rho_f / f.mu[:nf]) if f.mu is not None else jnp.inf,
         )
         return (drdt, acc, drho), aux
@@ -111,36 +134,97 @@ def make_step(scene, particles, *, axis_name=None):
     axis_name: set when the step runs under `jax.vmap(..., axis_name=axis_name)` (ensembles):
     the neighbour lists of the batch are then rebuilt together (NeighborSearch.update).
 
-    diag: dt_bound () the stable step of eq. 19-21 at t^n; bad () bool, some fluid particle is
-    non-finite, faster than c0, or its density left [0.5, 1.5] rho0; first_bad () its index.
+    The scene's `integrator` picks the scheme (integrate.py): "predictor_corrector" (the
+    paper's, two rate evaluations) or "verlet" (one; the state carries the last rates, see
+    `prime`). With `state.active` set (rollout.initial_state), a fluid particle that goes bad
+    is excluded (parked, masked out) instead of stopping the run.
+
+    diag: dt_bound () the stable step of eq. 19-21; bad () bool, some active fluid particle is
+    non-finite, faster than c0, or its density left [0.5, 1.5] rho0 (excluding: or left the
+    tank; it is then excluded and the run goes on); first_bad () its index. Excluding, also
+    newly_excluded (Nf,) bool and excluded_where, a dict of (Nf,) arrays x, y, speed, rho_ratio
+    at the moment of exclusion (before parking).
     """
     nf, dt = scene.n_fluid, scene.dt
     boundary_motion = make_boundary_motion(scene, particles)
     rates = make_rates(scene, particles, boundary_motion)
     search = neighbor_search(scene)
     rho0_f = jnp.asarray(particles.rho0[:nf], jnp.dtype(scene.precision))
+    park = parking_positions(scene)
 
     def step(state: State, params, nbrs):
         nbrs = search.update(state.position, nbrs, axis_name)
+        active = state.active
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
-        y, aux = integrate.predictor_corrector(
-            lambda yy, t: rates(yy, t, params, nbrs.idx), y, state.time, dt)
+        f = lambda yy, t: rates(yy, t, params, nbrs.idx)
+        if scene.integrator == "verlet":
+            y, k, aux = integrate.velocity_verlet(f, y, state.rates, state.time, dt)
+        else:
+            (y, aux), k = integrate.predictor_corrector(f, y, state.time, dt), None
         pos_f, vel_f, rho_f = y
+        bad = _bad(pos_f, vel_f, rho_f / rho0_f, params.c0, tank=scene.tank if active is not None else None,
+                   dp=scene.dp)
+        where = dict()
+        if active is not None:
+            bad = bad & active[:nf]  # newly excluded this step
+            where = dict(x=pos_f[:, 0], y=pos_f[:, 1], speed=jnp.linalg.norm(vel_f, axis=-1),
+                         rho_ratio=rho_f / rho0_f)
+            active = active.at[:nf].set(active[:nf] & ~bad)
+            out = ~active[:nf]  # parked, held still at rho0 (their own rates are discarded)
+            pos_f = jnp.where(out[:, None], park, pos_f)
+            vel_f = jnp.where(out[:, None], 0.0, vel_f)
+            rho_f = jnp.where(out, rho0_f, rho_f)
+            if k is not None:
+                k = tuple(jnp.where(out.reshape((-1,) + (1,) * (a.ndim - 1)), 0.0, a) for a in k)
         t_new = state.time + dt
         if scene.gate:
             wall_pos, wall_vel = boundary_motion(t_new, params)
             pos, vel = jnp.concatenate([pos_f, wall_pos]), jnp.concatenate([vel_f, wall_vel])
         else:
             pos, vel = state.position.at[:nf].set(pos_f), state.velocity.at[:nf].set(vel_f)
-        new = state.replace(position=pos, velocity=vel,
+        new = state.replace(position=pos, velocity=vel, active=active, rates=k,
                             density=state.density.at[:nf].set(rho_f), time=t_new)
         dt_bound = integrate.step_bound(scene.h, alpha=params.alpha, beta=params.beta,
                                         cfl=scene.cfl, **aux)
-        speed = jnp.linalg.norm(vel_f, axis=-1)
-        ratio = rho_f / rho0_f
-        bad = ~(jnp.all(jnp.isfinite(pos_f), axis=-1) & (speed < params.c0)
-                & (ratio > 0.5) & (ratio < 1.5))
         diag = dict(dt_bound=dt_bound, bad=jnp.any(bad), first_bad=jnp.argmax(bad).astype(jnp.int32))
+        if active is not None:
+            diag.update(newly_excluded=bad, excluded_where=where)
         return new, nbrs, diag
 
+    def prime(state: State, params, nbrs):
+        """The state with `rates` filled by one evaluation at t^n (the one-evaluation schemes
+        carry it); unchanged for the predictor-corrector."""
+        if scene.integrator != "verlet" or state.rates is not None:
+            return state
+        y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
+        k, _ = rates(y, state.time, params, nbrs.idx)
+        return state.replace(rates=k)
+
+    step.prime = prime
+    step.n_fluid = nf
     return step
+
+
+def parking_positions(scene):
+    """(Nf, 2) where each excluded fluid particle is parked: 3h above the tank's top, inside the
+    search box (case.py gives the box PARKING = 4h above the tank), so that no fluid or wall
+    particle (all below the top: higher is excluded) comes within the support 2h plus the skin:
+    a parked particle needs no mask in the pair terms. A distinct x for each particle
+    (golden-ratio sequence over the tank's length) keeps them from crowding one cell."""
+    dtype = jnp.dtype(scene.precision)
+    length, height = scene.tank
+    frac = np.mod(np.arange(scene.n_fluid) * 0.6180339887498949, 1.0)
+    x = frac * length
+    y = np.full(scene.n_fluid, height + 3.0 * scene.h)
+    return jnp.asarray(np.stack([x, y], 1), dtype)
+
+
+def _bad(pos_f, vel_f, ratio, c0, *, tank, dp):
+    """(Nf,) bool: non-finite, faster than c0, density outside [0.5, 1.5] rho0, or (tank given:
+    (length, height), m) outside the tank by more than dp/2 (through a wall or over the top)."""
+    speed = jnp.linalg.norm(vel_f, axis=-1)
+    ok = jnp.all(jnp.isfinite(pos_f), axis=-1) & (speed < c0) & (ratio > 0.5) & (ratio < 1.5)
+    if tank is not None:
+        x, y = pos_f[:, 0], pos_f[:, 1]
+        ok = ok & (x > -0.5 * dp) & (x < tank[0] + 0.5 * dp) & (y > -0.5 * dp) & (y < tank[1])
+    return ~ok

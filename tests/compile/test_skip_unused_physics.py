@@ -21,6 +21,9 @@ def _jaxpr(name, *overrides):
     def walk(jp):
         for eqn in jp.eqns:
             prims[eqn.primitive.name] += 1
+            for scope in ("rheology", "density_diffusion"):
+                if scope in str(eqn.source_info.name_stack):
+                    prims[f"scope:{scope}"] += 1
             for sub in jax.extend.core.jaxprs_in_params(eqn.params):
                 walk(sub)
 
@@ -31,8 +34,8 @@ def _jaxpr(name, *overrides):
 def test_single_phase_step_traces_no_two_phase_physics():
     dam = _jaxpr("dam_break")
     lab = _jaxpr("lab_gate")
-    # the velocity gradient of the rheology is an einsum (dot_general): only the lab has it
-    assert dam["dot_general"] < lab["dot_general"]
+    # the rheology (velocity gradient, mu_eff) is traced in the lab case only
+    assert dam["scope:rheology"] == 0 < lab["scope:rheology"]
     assert sum(dam.values()) < 0.9 * sum(lab.values()), (sum(dam.values()), sum(lab.values()))
     # the unused parameters of the dam break (mu_B, tau_B, gate_speed, ...) are never read:
     # changing them leaves the program identical
@@ -44,3 +47,10 @@ def test_switching_a_term_off_removes_it():
     bare = _jaxpr("dam_break", "physics.xsph=false", "physics.laminar_viscosity=false",
                   "physics.artificial_viscosity=false")
     assert sum(bare.values()) < sum(full.values())
+
+
+def test_density_diffusion_is_traced_only_when_asked():
+    assert _jaxpr("dam_break")["scope:density_diffusion"] == 0
+    for form in ("molteni", "fourtakas"):
+        on = _jaxpr("dam_break", f'physics.density_diffusion="{form}"')
+        assert on["scope:density_diffusion"] > 0
