@@ -1,7 +1,7 @@
-"""Command line: `sphjax run [CASE] [--out DIR] [--set k=v ...]`, `sphjax plot DIR`."""
+"""The solver's subcommands: `sphjax run [CASE] [--out DIR] [--set k=v ...]`, `sphjax ensemble`,
+`sphjax plot DIR`. The `sphjax` command itself (and `calibrate`) is sphjax_cli.py."""
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -50,22 +50,23 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
     summary.update(n_fluid=scene.n_fluid, n_total=scene.n_total, dt=scene.dt)
     if summary["worst_dt_ratio"] > DT_TOLERANCE:
         print(f"warning: dt = {scene.dt:.3g} s exceeded the stability bound of eq. 19-21 by "
-              f"{summary['worst_dt_ratio']:.2f}x during the run; lower `cfl` (now {scene.cfl})",
-              file=sys.stderr)
+              f"{summary['worst_dt_ratio']:.2f}x during the run; lower `dt_margin` (now "
+              f"{cfg['dt_margin']}: dt is that fraction of the bound at t = 0)", file=sys.stderr)
     summary.update(plot_dir(out, cfg))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"{summary['steps']} steps in {summary['wall_s']:.1f} s "
           f"({summary['particle_steps_per_s']:.3g} fluid particle-steps/s after the first "
           f"frame, which includes compilation: {summary['first_chunk_s']:.1f} s)", file=sys.stderr)
     if "martin_moyce_front_error" in summary:
-        print(f"Martin & Moyce eq. 26 error: front {100 * summary['martin_moyce_front_error']:.2f} %, "
-              f"residual height {100 * summary['martin_moyce_height_error']:.2f} % (front delayed "
-              f"by the best dT = {summary['martin_moyce_front_best_shift_T']:.3f}: "
-              f"{100 * summary['martin_moyce_front_error_shifted']:.2f} %)", file=sys.stderr)
+        print(f"Martin & Moyce eq. 26 error: front {100 * summary['martin_moyce_front_error']:.2f} % "
+              f"against Table 2 shifted by the experiment's start lag dT = "
+              f"{summary['martin_moyce_start_lag_T']:g} (raw {100 * summary['martin_moyce_front_error_raw']:.2f} %), "
+              f"residual height {100 * summary['martin_moyce_height_error']:.2f} %", file=sys.stderr)
     return summary
 
 
 DT_TOLERANCE = 1.25  # the bound already carries the safety factor cfl (0.25): warn past 1.25x
+# (cfl scales dt and the bound alike, so it cannot lower this ratio; dt_margin does)
 
 
 def plot_dir(out: Path, cfg=None, times=None) -> dict:
@@ -90,9 +91,11 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
         figures["data_front_error"] = plot.front_vs_data(run, cfg["plot.data"], out)
     if cfg["plot.martin_moyce"] and len(run["time"]) > 1:
         _, err = plot.martin_moyce(run, out, g=cfg["gravity"])
-        figures = dict(martin_moyce_front_error=err["front"],
+        figures = dict(martin_moyce_front_error=err["front"],       # at the fixed start lag
+                       martin_moyce_front_error_raw=err["front_raw"],
+                       martin_moyce_start_lag_T=err["start_lag_T"],
                        martin_moyce_height_error=err["height"],
-                       martin_moyce_front_best_shift_T=err["front_best_shift_T"],
+                       martin_moyce_front_best_shift_T=err["front_best_shift_T"],  # diagnostic
                        martin_moyce_front_error_shifted=err["front_shifted"])
     return figures
 
@@ -156,10 +159,9 @@ def _plot(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="sphjax", description="Differentiable 2D SPH for dam breaks")
-    p.add_argument("--version", action="version", version=__version__)
-    sub = p.add_subparsers(dest="cmd", required=True)
+def add_parsers(sub):
+    """The solver's subcommands (run, ensemble, plot) on an argparse subparsers object; the
+    `sphjax` command (sphjax_cli.py, above this package and calibrate) adds `calibrate`."""
     r = sub.add_parser("run", help="run a case file (default: the packaged default case)")
     r.add_argument("case", nargs="?", default=None, help="case file (.toml)")
     r.add_argument("--out", help="output directory (default runs/<name>)")
@@ -175,22 +177,7 @@ def main(argv=None) -> int:
     e.add_argument("--out", help="output directory (default runs/<name>_ensemble)")
     e.add_argument("--quiet", action="store_true")
     e.set_defaults(func=_ensemble)
-    from calibrate.cli import add_parser as add_calibrate
-
-    add_calibrate(sub)
     q = sub.add_parser("plot", help="write the pictures of a run directory")
     q.add_argument("dir")
     q.add_argument("--times", type=float, nargs="*", help="snapshot times, s")
     q.set_defaults(func=_plot)
-    args = p.parse_args(argv)
-    from calibrate.fit import FitError
-
-    try:
-        return args.func(args)
-    except (CaseError, FitError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -153,9 +153,15 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
 
 
 def _progress(scene, k, run_s, t_start, stream):
+    """One \\r-rewritten line: simulated time, frame, steps/s and ETA. The first frame includes
+    compilation and has no rate yet: it says so (with its time) instead of a NaN rate."""
     t_sim = k * scene.steps_per_frame * scene.dt
     t_end = scene.n_frames * scene.steps_per_frame * scene.dt
-    steps_per_s = (k - 1) * scene.steps_per_frame / run_s if run_s > 0 else float("nan")
-    eta = (scene.n_frames - k) * scene.steps_per_frame / steps_per_s if run_s > 0 else float("nan")
-    print(f"\rt = {t_sim:.3f}/{t_end:.3f} s  frame {k}/{scene.n_frames}  "
-          f"{steps_per_s:,.0f} steps/s  ETA {eta:,.0f} s   ", end="", file=stream, flush=True)
+    if run_s > 0:
+        steps_per_s = (k - 1) * scene.steps_per_frame / run_s
+        eta = (scene.n_frames - k) * scene.steps_per_frame / steps_per_s
+        rate = f"{steps_per_s:,.0f} steps/s  ETA {eta:,.0f} s"
+    else:
+        rate = f"compiling + first frame: {_time.perf_counter() - t_start:.1f} s"
+    line = f"t = {t_sim:.3f}/{t_end:.3f} s  frame {k}/{scene.n_frames}  {rate}"
+    print(f"\r{line:<72}", end="", file=stream, flush=True)

@@ -1,7 +1,7 @@
 """`sphjax calibrate` refuses bad --bounds with one line naming the key and value, writing nothing."""
 import pytest
 
-from sphjax.cli import main
+from sphjax_cli import main
 
 
 @pytest.mark.parametrize("bounds, message", [

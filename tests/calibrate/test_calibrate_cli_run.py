@@ -7,7 +7,7 @@ import numpy as np
 from calibrate import observations
 from calibrate.twin import CAP, TRUTH, synthetic
 from sphjax import case
-from sphjax.cli import main
+from sphjax_cli import main
 
 SETS = ["dp=0.025", "t_end=0.08", f"sediment.mu_max={CAP}", 'precision="float32"']
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from sphjax import Phase
-from sphjax.cli import main
+from sphjax_cli import main
 
 CASE = "cases/still_tank.toml"
 COARSE = ["--set", "dp=0.05", "--set", "t_end=0.1"]
@@ -89,3 +89,32 @@ def test_unstable_run_stops_with_message_and_keeps_frames(tmp_path, capsys):
         assert f["time"].shape[0] >= 1
         assert np.all(np.isfinite(f["position"][()]))  # no NaN frame written
         assert f.attrs["status"].startswith("unstable at step")
+
+
+def test_progress_line_says_compiling_on_the_first_frame():
+    import io
+    import time
+    from types import SimpleNamespace
+
+    from sphjax import rollout
+
+    scene, stream = SimpleNamespace(steps_per_frame=10, dt=1e-3, n_frames=5), io.StringIO()
+    rollout._progress(scene, 1, 0.0, time.perf_counter(), stream)
+    first = stream.getvalue()
+    assert "compiling" in first and "nan" not in first.lower(), first
+    rollout._progress(scene, 2, 0.5, time.perf_counter(), stream)
+    assert "20 steps/s  ETA 2 s" in stream.getvalue()
+
+
+def test_the_solver_package_never_imports_calibrate():
+    """calibrate is built on sphjax; the `sphjax` command (sphjax_cli.py) sits above both."""
+    import ast
+    from pathlib import Path
+
+    import sphjax
+
+    for path in Path(sphjax.__file__).parent.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            assert not any(n.split(".")[0] == "calibrate" for n in names), path
