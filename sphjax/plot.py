@@ -73,13 +73,19 @@ def dam_break_curves(run):
 
 
 def martin_moyce(run, out_dir, g: float = 9.81):
-    """Front Z(T) and residual height H(tau) against Martin & Moyce Tables 2 and 6, with eq. 26."""
+    """Front Z(T) and residual height H(tau) against Martin & Moyce Tables 2 and 6, with eq. 26;
+    the front as run and shifted by the experiment's fixed start lag (data.MM_START_LAG_T)."""
     t, x, hgt, a = dam_break_curves(run)
     err = data.martin_moyce_errors(t, x, hgt, a=a, g=g)
     T, Z = data.martin_moyce_front()
     tau, H = data.martin_moyce_height()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    ax1.plot(t * np.sqrt(2 * g / a), x / a, "-", label=f"sphjax (eq. 26 error {100 * err['front']:.1f} %)")
+    lag = err["start_lag_T"]
+    ax1.plot(t * np.sqrt(2 * g / a), x / a, "-", c="0.55", lw=1,
+             label=f"sphjax as run (eq. 26 error {100 * err['front_raw']:.1f} %)")
+    ax1.plot(np.r_[0.0, t * np.sqrt(2 * g / a) + lag], np.r_[x[0], x] / a, "-",
+             label=f"sphjax started dT = {lag:g} later, the experiment's start lag "
+                   f"(eq. 26 error {100 * err['front']:.1f} %)")
     ax1.plot(T, Z, "ko", mfc="none", label="Martin & Moyce 1952, Table 2")
     ax1.plot(T, 1 + 2 * T, ":", c="0.6", label="Ritter (shallow water) 1 + 2T")
     ax1.set(xlabel="T = t sqrt(2g/a)", ylabel="Z = x / a", xlim=(0, max(T.max(), 3.5) * 1.05),
