@@ -40,6 +40,7 @@ SCHEMA = {
     "eps_xsph": ("float", 0.5, (0.0, 1.0)),
     "gravity": ("float", 9.81, NONNEG),
     "cfl": ("float", 0.25, POS),
+    "dt_margin": ("float", 1.0, (0.01, 1.0)),  # dt = dt_margin x the eq. 19-21 bound at t = 0
     "precision": ("str", "float32", ("float32", "float64")),
     "tank.length": ("float", None, POS),
     "tank.height": ("float", None, POS),
@@ -426,7 +427,10 @@ def build(cfg):
                         f"0.125 h^2 rho / mu_max gives dt = {dt_max:.2g} s, over "
                         f"{MAX_VISCOUS_SLOWDOWN:g}x below the acoustic step {dt_acoustic:.2g} s; "
                         f"use mu_max <= {cap:.3g} Pa s at this dp, or raise dp")
-    steps = max(1, math.ceil(cfg["output_interval"] / dt_max - 1e-9))
+    # dt is fixed (the scan has static lengths): a fraction dt_margin of the bound at t = 0, so
+    # that it stays under the run's own bound, which falls as particles compress (c rises) and
+    # accelerate (impacts); summary.json's worst_dt_ratio = dt / the lowest bound met.
+    steps = max(1, math.ceil(cfg["output_interval"] / (cfg["dt_margin"] * dt_max) - 1e-9))
     margin = SUPPORT_MARGIN * h
     L, H = cfg["tank.length"], cfg["tank.height"]
     scene = Scene(

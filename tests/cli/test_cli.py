@@ -18,6 +18,7 @@ COARSE = ["--set", "dp=0.05", "--set", "t_end=0.1"]
     (["dp=0.4"], "error: dp = 0.4: too coarse, blocks.0.width = 0.5 m holds 1 particle(s) across; need dp <= 0.25"),
     (["dp"], "error: --set 'dp': expected key=value, e.g. --set dp=0.02"),
     (["precision=float16"], "error: precision = 'float16': expected one of 'float32', 'float64'"),
+    (["dt_margin=1.5"], "error: dt_margin = 1.5: expected a number in [0.01, 1.0]"),
 ])
 def test_bad_input_one_line_error(overrides, message, capsys, tmp_path):
     argv = ["run", CASE, "--out", str(tmp_path / "o")]
@@ -118,3 +119,11 @@ def test_the_solver_package_never_imports_calibrate():
             names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
                      [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
             assert not any(n.split(".")[0] == "calibrate" for n in names), path
+
+
+def test_dt_margin_is_the_fraction_of_the_starting_bound_that_dt_takes():
+    from sphjax import case
+
+    full, _, _ = case.build(case.load(CASE, ["dp=0.05", "dt_margin=1"]))
+    half, _, _ = case.build(case.load(CASE, ["dp=0.05", "dt_margin=0.5"]))
+    assert abs(half.dt / full.dt - 0.5) < 0.02 and half.cfl == full.cfl  # the bound is unchanged

@@ -1,4 +1,7 @@
-"""Every shipped case file validates, builds and runs two frames at a coarse spacing."""
+"""Every shipped case file validates and builds with no warning at its own dp, and runs two frames
+at a coarse spacing that keeps its blocks on the dp lattice, printing no warning and keeping dt
+under the run's own stability bound (worst_dt_ratio <= 1)."""
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -9,12 +12,36 @@ from sphjax import case, rollout
 CASES = sorted((Path(__file__).parents[2] / "cases").glob("*.toml"))
 
 
-@pytest.mark.parametrize("path", CASES, ids=lambda p: p.stem)
-def test_case_runs_two_frames(path):
+def coarse_dp(path) -> float:
+    """The coarsest dp >= the case's own with every block side on its lattice and >= 4 rows:
+    the smallest block side divided by 4, 5, 6, ... until no lattice warning is left."""
     cfg = case.load(path)
-    coarse = min(min(b["width"], b["height"]) for b in cfg["blocks"]) / 4
-    cfg = case.load(path, [f"dp={max(cfg['dp'], coarse)}", f"t_end={2 * cfg['output_interval']}"])
-    scene, particles, params = case.build(cfg)
-    out = rollout.simulate(scene, particles, params, progress=False)
+    side = min(min(b["width"], b["height"]) for b in cfg["blocks"])
+    for rows in range(4, 200):
+        dp = side / rows
+        if dp <= cfg["dp"] or not case.lattice_warnings(case.load(path, [f"dp={dp!r}"])):
+            return max(dp, cfg["dp"])
+    return cfg["dp"]
+
+
+@pytest.mark.parametrize("path", CASES, ids=lambda p: p.stem)
+def test_shipped_dp_builds_without_warning(path, capsys):
+    cfg = case.load(path)
+    assert case.warnings(cfg) == []
+    assert "warning" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("path", CASES, ids=lambda p: p.stem)
+def test_case_runs_two_frames_without_warning(path, capsys):
+    t_end = 2 * case.load(path)["output_interval"]
+    cfg = case.load(path, [f"dp={coarse_dp(path)!r}", f"t_end={t_end}"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert case.warnings(cfg) == []       # what `sphjax run` prints before the run
+        scene, particles, params = case.build(cfg)
+        out = rollout.simulate(scene, particles, params, progress=False)
     assert out["steps"] == 2 * scene.steps_per_frame
     assert np.all(np.isfinite(np.asarray(out["final_state"].position)))
+    assert out["worst_dt_ratio"] <= 1.0, out["worst_dt_ratio"]  # the CLI warns past 1.25
+    assert "warning" not in capsys.readouterr().err.lower()
+    assert [str(w.message) for w in caught] == []
