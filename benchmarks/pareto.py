@@ -29,7 +29,8 @@ def main():
         s = cli.run_case(case.load("dam_break", [f"dp={dp}", "plot.times=[0.4]"]), out, progress=False)
         row = dict(dp=dp, n_fluid=s["n_fluid"], n_total=s["n_total"], steps=s["steps"],
                    wall_s=s["wall_s"], particle_steps_per_s=s["particle_steps_per_s"],
-                   front_error=s["martin_moyce_front_error"],
+                   front_error=s["martin_moyce_front_error_raw"],
+                   front_error_lag=s["martin_moyce_front_error"],   # Table 2 shifted by dT = 0.25
                    height_error=s["martin_moyce_height_error"],
                    front_error_shifted=s["martin_moyce_front_error_shifted"])
         rows.append(row)
@@ -38,6 +39,8 @@ def main():
     w = [r["wall_s"] for r in rows]
     ax.loglog(w, [100 * r["front_error"] for r in rows], "o-", label="front vs Table 2")
     ax.loglog(w, [100 * r["height_error"] for r in rows], "s-", label="residual height vs Table 6")
+    ax.loglog(w, [100 * r["front_error_lag"] for r in rows], "v-",
+              label="front vs Table 2 shifted by dT = 0.25")
     ax.loglog(w, [100 * r["front_error_shifted"] for r in rows], "^--", label="front, best delay")
     for r in rows:
         ax.annotate(f"dp {r['dp']}", (r["wall_s"], 100 * r["front_error"]), fontsize=7)
@@ -45,12 +48,14 @@ def main():
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
     fig.savefig(Path(a.out) / "pareto.png", dpi=120)
-    print("\n| dp (m) | fluid particles | steps | wall (s) | particle-steps/s | front | residual height | front, best delay |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| dp (m) | fluid particles | steps | wall (s) | particle-steps/s | front | "
+          "residual height | front, shifted by dT = 0.25 | front, best delay |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['dp']} | {r['n_fluid']} | {r['steps']} | {r['wall_s']:.1f} | "
               f"{r['particle_steps_per_s']:.3g} | {100 * r['front_error']:.1f} % | "
-              f"{100 * r['height_error']:.1f} % | {100 * r['front_error_shifted']:.1f} % |")
+              f"{100 * r['height_error']:.1f} % | {100 * r['front_error_lag']:.1f} % | "
+              f"{100 * r['front_error_shifted']:.1f} % |")
 
 
 if __name__ == "__main__":

@@ -57,7 +57,7 @@ def run_sphjax(t_end, dx, out, output_interval):
                 first_chunk_s=s["first_chunk_s"], wall_s=s["wall_s"], process_s=wall,
                 loop_s=s["steps"] * s["n_fluid"] / psps,    # compile-free, extrapolated
                 psps_fluid=psps, psps_all=psps * s["n_total"] / s["n_fluid"],
-                mm_front_error_own=s.get("martin_moyce_front_error"), out=str(out))
+                mm_front_error_own=s.get("martin_moyce_front_error_raw"), out=str(out))
 
 
 def front_sphjax(out):
