@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from sphjax import Phase
-from sphjax.cli import main
+from sphjax_cli import main
 
 CASE = "cases/still_tank.toml"
 COARSE = ["--set", "dp=0.05", "--set", "t_end=0.1"]
@@ -18,6 +18,7 @@ COARSE = ["--set", "dp=0.05", "--set", "t_end=0.1"]
     (["dp=0.4"], "error: dp = 0.4: too coarse, blocks.0.width = 0.5 m holds 1 particle(s) across; need dp <= 0.25"),
     (["dp"], "error: --set 'dp': expected key=value, e.g. --set dp=0.02"),
     (["precision=float16"], "error: precision = 'float16': expected one of 'float32', 'float64'"),
+    (["dt_margin=1.5"], "error: dt_margin = 1.5: expected a number in [0.01, 1.0]"),
 ])
 def test_bad_input_one_line_error(overrides, message, capsys, tmp_path):
     argv = ["run", CASE, "--out", str(tmp_path / "o")]
@@ -89,3 +90,40 @@ def test_unstable_run_stops_with_message_and_keeps_frames(tmp_path, capsys):
         assert f["time"].shape[0] >= 1
         assert np.all(np.isfinite(f["position"][()]))  # no NaN frame written
         assert f.attrs["status"].startswith("unstable at step")
+
+
+def test_progress_line_says_compiling_on_the_first_frame():
+    import io
+    import time
+    from types import SimpleNamespace
+
+    from sphjax import rollout
+
+    scene, stream = SimpleNamespace(steps_per_frame=10, dt=1e-3, n_frames=5), io.StringIO()
+    rollout._progress(scene, 1, 0.0, time.perf_counter(), stream)
+    first = stream.getvalue()
+    assert "compiling" in first and "nan" not in first.lower(), first
+    rollout._progress(scene, 2, 0.5, time.perf_counter(), stream)
+    assert "20 steps/s  ETA 2 s" in stream.getvalue()
+
+
+def test_the_solver_package_never_imports_calibrate():
+    """calibrate is built on sphjax; the `sphjax` command (sphjax_cli.py) sits above both."""
+    import ast
+    from pathlib import Path
+
+    import sphjax
+
+    for path in Path(sphjax.__file__).parent.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            assert not any(n.split(".")[0] == "calibrate" for n in names), path
+
+
+def test_dt_margin_is_the_fraction_of_the_starting_bound_that_dt_takes():
+    from sphjax import case
+
+    full, _, _ = case.build(case.load(CASE, ["dp=0.05", "dt_margin=1"]))
+    half, _, _ = case.build(case.load(CASE, ["dp=0.05", "dt_margin=0.5"]))
+    assert abs(half.dt / full.dt - 0.5) < 0.02 and half.cfl == full.cfl  # the bound is unchanged
