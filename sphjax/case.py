@@ -34,6 +34,7 @@ SCHEMA = {
     "h_over_dp": ("float", 1.3, (1.0, 3.0)),
     "t_end": ("float", None, POS),
     "output_interval": ("float", 0.02, POS),
+    "probe_interval": ("float", 0.0, NONNEG),  # s between probe samples; 0: every step
     "c0": ("float", None, POS),
     "alpha": ("float", 0.02, NONNEG),
     "beta": ("float", 0.0, NONNEG),
@@ -133,12 +134,13 @@ def validate(raw: dict) -> dict:
     """Check a parsed case (nested dict) against SCHEMA; return a flat config with defaults."""
     raw = copy.deepcopy(raw)
     blocks = raw.pop("blocks", None)
+    probes = raw.pop("probes", [])
     cfg = {}
     flat = _flatten(raw)
     for key, value in flat.items():
         if key not in SCHEMA:
             raise CaseError(f"{key} = {value!r}: unknown key{_suggest(key, SCHEMA)}; "
-                            f"allowed keys: {', '.join(SCHEMA)}, blocks")
+                            f"allowed keys: {', '.join(SCHEMA)}, blocks, probes")
         kind, _, allowed = SCHEMA[key]
         cfg[key] = _check(key, value, kind, allowed)
     present = {t: t in raw for t in OPTIONAL_TABLES}
@@ -157,6 +159,7 @@ def validate(raw: dict) -> dict:
     cfg["has_sediment"] = any(b["phase"] == "sediment" for b in cfg["blocks"])
     _check_geometry(cfg)
     _check_rheology(cfg)
+    cfg["probes"] = _validate_probes(probes, cfg)
     return cfg
 
 
@@ -186,6 +189,65 @@ def _validate_block(i, b):
             if default is None:
                 raise CaseError(f"blocks.{i}.{key}: missing; it is required ({allowed})")
             out[key] = default
+    return out
+
+
+PROBE_KINDS = ("water_level", "sediment_level", "pressure", "velocity")
+PROBE_SCHEMA = {  # [[probes]] (sphjax/probes.py says how each kind reads the particles)
+    "name": ("str", None, None),
+    "kind": ("str", None, PROBE_KINDS),
+    "x": ("float", None, NONNEG),
+    "y": ("float", None, NONNEG),  # pressure and velocity points only
+}
+POINT_KINDS = ("pressure", "velocity")  # the kinds that take a point (x, y); levels take x only
+
+
+def _validate_probes(probes, cfg) -> list[dict]:
+    """[[probes]] tables -> list of dicts (name, kind, x, y: None for level gauges)."""
+    if not isinstance(probes, list):
+        raise CaseError(f"probes = {probes!r}: expected [[probes]] tables")
+    out = [_validate_probe(i, p, cfg) for i, p in enumerate(probes)]
+    seen = set()
+    for i, p in enumerate(out):
+        if p["name"] in seen:
+            raise CaseError(f"probes.{i}.name = {p['name']!r}: used by an earlier probe; "
+                            f"names must be unique")
+        seen.add(p["name"])
+    return out
+
+
+def _validate_probe(i, p, cfg) -> dict:
+    if not isinstance(p, dict):
+        raise CaseError(f"probes.{i} = {p!r}: expected a table")
+    out = {}
+    for key, value in p.items():
+        if key not in PROBE_SCHEMA:
+            raise CaseError(f"probes.{i}.{key} = {value!r}: unknown key"
+                            f"{_suggest(key, PROBE_SCHEMA)}; allowed: {', '.join(PROBE_SCHEMA)}")
+        kind, _, allowed = PROBE_SCHEMA[key]
+        out[key] = _check(f"probes.{i}.{key}", value, kind, allowed)
+    for key, wanted in (("name", "a string"), ("kind", f"one of {', '.join(PROBE_KINDS)}"),
+                        ("x", NONNEG)):
+        if key not in out:
+            raise CaseError(f"probes.{i}.{key}: missing; it is required ({wanted})")
+    name = out["name"]
+    if not name.replace("_", "").isalnum() or not name.isascii() or name == "time":
+        raise CaseError(f"probes.{i}.name = {name!r}: expected letters, digits and _ "
+                        f"(a dataset and CSV column name), not 'time'")
+    point = out["kind"] in POINT_KINDS
+    if point and "y" not in out:
+        raise CaseError(f"probes.{i}.y: missing; a {out['kind']} probe is a point (x, y), m")
+    if not point and "y" in out:
+        raise CaseError(f"probes.{i}.y = {out['y']!r}: a {out['kind']} gauge reads a whole "
+                        f"column at x; give x only")
+    if out["kind"] == "sediment_level" and not cfg["has_sediment"]:
+        raise CaseError(f"probes.{i}.kind = 'sediment_level': the case has no sediment block")
+    L, H = cfg["tank.length"], cfg["tank.height"]
+    if out["x"] > L + 1e-9:
+        raise CaseError(f"probes.{i}.x = {out['x']!r}: outside the tank (0..{L} m)")
+    if point and out["y"] > H + 1e-9:
+        raise CaseError(f"probes.{i}.y = {out['y']!r}: outside the tank (0..{H} m)")
+    out.setdefault("y", None)
     return out
 
 

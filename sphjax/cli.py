@@ -28,7 +28,7 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
 
     if cfg["precision"] == "float64":
         jax.config.update("jax_enable_x64", True)
-    from . import case, io, rollout
+    from . import case, io, probes, rollout
 
     scene, particles, params = case.build(cfg)
     print(f"{cfg['name']}: {scene.n_fluid} fluid + {scene.n_total - scene.n_fluid} boundary "
@@ -37,7 +37,9 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
     writer = io.RunWriter(out / "run.h5", scene, particles, cfg, params, __version__)
     try:
         summary = rollout.simulate(scene, particles, params,
-                                   on_frame=lambda k, s: writer.write(s), progress=progress)
+                                   on_frame=lambda k, s: writer.write(s), progress=progress,
+                                   **probes.recorder(cfg, particles, dt=scene.dt,
+                                                     write=writer.write_probes))
     except rollout.Unstable as e:
         writer.close(status=str(e))
         n = len(writer.times)
@@ -94,6 +96,8 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
                        martin_moyce_height_error=err["height"],
                        martin_moyce_front_best_shift_T=err["front_best_shift_T"],
                        martin_moyce_front_error_shifted=err["front_shifted"])
+    io.write_probes_csv(run, out / "probes.csv")  # [[probes]]: probes.csv and probes.png
+    figures.update(plot.probes(run, out))
     return figures
 
 

@@ -10,6 +10,11 @@ Layout of `run.h5` (F frames, N particles, fluid rows first):
   /mass      (N,)       kg per m of depth
   root attributes: case (the case file text), overrides, dp, h, dt, n_fluid, version, status
   ("running", "complete" or the instability message).
+  /probes    only with [[probes]] (sphjax/probes.py says how each reads the particles):
+    /probes/time    (T,)     s, the sampled steps (every `every_steps`-th step, from t = 0)
+    /probes/<name>  (T,)     m (water_level, sediment_level) or Pa (pressure); (T, 2) m/s (u, v)
+                    for velocity; attributes kind, units, x (and y for point probes), m
+    group attributes: interval (s, = every_steps dt), every_steps, probe_interval (as asked)
 Each frame is flushed when written, so a killed run keeps every finished frame.
 """
 from __future__ import annotations
@@ -43,7 +48,19 @@ class RunWriter:
         f.attrs.update(case=cfg.get("_text", ""), overrides=" ".join(cfg.get("_overrides", [])),
                        dp=scene.dp, h=scene.h, dt=scene.dt, n_fluid=scene.n_fluid,
                        version=version, status="running")
+        if cfg.get("probes"):
+            _create_probes(f, cfg, scene.dt)
         f.flush()
+
+    def write_probes(self, times, samples: dict):
+        """Append probe samples: times (T,) s, {name: (T,) or (T, 2)} (probes.recorder)."""
+        g = self.f["probes"]
+        k, n = g["time"].shape[0], len(times)
+        for name in ["time", *samples]:
+            ds = g[name]
+            ds.resize((k + n,) + ds.shape[1:])
+            ds[k:] = times if name == "time" else samples[name]
+        self.f.flush()
 
     def write(self, state):
         rho = np.asarray(state.density, np.float64)
@@ -63,6 +80,39 @@ class RunWriter:
     def close(self, status="complete"):
         self.f.attrs["status"] = status
         self.f.close()
+
+
+def _create_probes(f, cfg, dt: float):
+    from . import probes
+
+    g = f.create_group("probes", track_order=True)
+    k = probes.every(cfg["probe_interval"], dt)
+    g.attrs.update(interval=k * dt, every_steps=k, probe_interval=cfg["probe_interval"],
+                   names=[s["name"] for s in cfg["probes"]])
+    g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8").attrs["units"] = "s"
+    for spec in cfg["probes"]:
+        tail = (2,) if spec["kind"] == "velocity" else ()
+        ds = g.create_dataset(spec["name"], shape=(0,) + tail, maxshape=(None,) + tail, dtype="f4")
+        ds.attrs.update({k: v for k, v in spec.items() if v is not None and k != "name"},
+                        units=probes.UNITS[spec["kind"]])
+
+
+def write_probes_csv(run: dict, path):
+    """probes.csv: a comment line with the units, then columns time (s) and one per probe in the
+    case's order, velocity as name_u, name_v (`probes.columns`). Nothing without /probes."""
+    g = run.get("probes")
+    if not g:
+        return None
+    cols, head, units = [g["time"][:, None]], ["time"], ["time s"]
+    for n in g["names"]:
+        v, u = g["series"][n], g["units"][n]
+        parts = [f"{n}_u", f"{n}_v"] if v.ndim == 2 else [n]
+        cols.append(v if v.ndim == 2 else v[:, None])
+        head += parts
+        units += [f"{c} {u}" for c in parts]
+    np.savetxt(path, np.hstack(cols), delimiter=",", fmt="%.7g", comments="",
+               header=f"# units: {', '.join(units)}\n" + ",".join(head))
+    return Path(path)
 
 
 def write_xdmf(h5_path, times, n: int):
@@ -100,9 +150,20 @@ def write_xdmf(h5_path, times, n: int):
 def read_run(path) -> dict:
     """Every dataset of a run file as numpy arrays, plus the root attributes under 'attrs'."""
     with h5py.File(path, "r") as f:
-        out = {k: f[k][()] for k in f.keys()}
+        out = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
         out["attrs"] = dict(f.attrs)
+        if "probes" in f:
+            out["probes"] = _read_probes(f["probes"])
     return out
+
+
+def _read_probes(g) -> dict:
+    """/probes as {"time": (T,) s, "series": {name: (T,) or (T, 2)}, "names": in case order,
+    "kinds", "units": {name: str}, "attrs": the group's attributes}."""
+    names = [str(n) for n in g.attrs["names"]]
+    return dict(time=g["time"][()], series={n: g[n][()] for n in names}, names=names,
+                kinds={n: str(g[n].attrs["kind"]) for n in names},
+                units={n: str(g[n].attrs["units"]) for n in names}, attrs=dict(g.attrs))
 
 
 class EnsembleWriter:

@@ -280,3 +280,40 @@ def ensemble_summary(path, stations, times, out_dir, *, h: float):
     fig.savefig(Path(out_dir) / "ensemble_summary.png", dpi=120)
     plt.close(fig)
     return out
+
+
+PROBE_PANELS = (("water_level", "water level (m)"), ("sediment_level", "sediment level (m)"),
+                ("pressure", "pressure (Pa)"), ("velocity", "velocity (m/s)"))
+
+
+def probes(run, out_dir) -> dict:
+    """probes.png: the probes' series against time, one panel per kind present (velocity: u
+    solid, v dashed). Returns the peak of each pressure sensor, {probe_<name>_max_Pa: value}."""
+    g = run.get("probes")
+    if not g or len(g["time"]) < 2:
+        return {}
+    kinds = [(k, label) for k, label in PROBE_PANELS if k in g["kinds"].values()]
+    fig, axes = plt.subplots(len(kinds), 1, figsize=(8, 2.6 * len(kinds)), sharex=True,
+                             constrained_layout=True, squeeze=False)
+    peaks = {}
+    for ax, (kind, label) in zip(axes[:, 0], kinds):
+        for n in g["names"]:
+            if g["kinds"][n] != kind:
+                continue
+            v = g["series"][n]
+            if kind == "velocity":
+                line, = ax.plot(g["time"], v[:, 0], lw=0.8, label=f"{n} u")
+                ax.plot(g["time"], v[:, 1], "--", lw=0.8, c=line.get_color(), label=f"{n} v")
+            else:
+                ax.plot(g["time"], v, lw=0.8, label=n)
+            if kind == "pressure":
+                peaks[f"probe_{n}_max_Pa"] = float(np.max(v))
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7, ncol=4)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t (s)")
+    every = g["attrs"]["interval"]
+    axes[0, 0].set_title(f"probes, sampled every {every:.3g} s")
+    fig.savefig(Path(out_dir) / "probes.png", dpi=110)
+    plt.close(fig)
+    return peaks

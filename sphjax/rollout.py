@@ -50,16 +50,27 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
 
 
 @functools.lru_cache(maxsize=16)
-def make_chunk(step, n_steps: int):
-    """Jitted chunk: (state, params, nbrs) -> (state, nbrs, report). Cached per step function,
-    so runs that share a `step` (simulate(..., step=step)) share the compiled program."""
+def make_chunk(step, n_steps: int, probes=None):
+    """Jitted chunk: (state, params, nbrs) -> (state, nbrs, report, samples). Cached per step
+    function, so runs that share a `step` (simulate(..., step=step)) share the compiled program.
+    probes: sample(state, params) -> pytree (sphjax.probes), evaluated after every step; samples
+    is that pytree stacked over the chunk's steps (None without probes)."""
 
     @jax.jit
     def chunk(state, params, nbrs):
-        (state, nbrs, rep), _ = scan_steps(step, state, params, nbrs, n_steps)
-        return state, nbrs, rep
+        observe = (lambda st: probes(st, params)) if probes is not None else None
+        (state, nbrs, rep), samples = scan_steps(step, state, params, nbrs, n_steps,
+                                                 observe=observe)
+        return state, nbrs, rep, samples
 
     return chunk
+
+
+def _hand_probes(on_probes, scene, k, samples, n: int):
+    """The first n steps' samples of frame k's chunk, with their times t = step dt."""
+    first = (k - 1) * scene.steps_per_frame + 1
+    on_probes(scene.dt * np.arange(first, first + n),
+              jax.tree.map(lambda a: np.asarray(a)[:n], jax.device_get(samples)))
 
 
 def initial_state(scene, particles) -> State:
@@ -90,8 +101,12 @@ def describe_bad(scene, particles, state: State, index: int, step_no: int, t: fl
 
 
 def simulate(scene, particles, params, *, step=None, on_frame: Callable | None = None,
-             progress: bool = True, stream=sys.stderr, nbrs=None):
+             progress: bool = True, stream=sys.stderr, nbrs=None, probes=None,
+             on_probes: Callable | None = None):
     """Run the scene to its last frame. Calls on_frame(k, state) for k = 0..n_frames.
+    probes: sample(state, params) -> {name: value}, sampled after every step inside the scan;
+    on_probes(times (n,) s, {name: (n, ...)}) gets t = 0, then each finished frame's steps
+    (`sphjax.probes.recorder` builds both and keeps every k-th step).
 
     Returns a summary dict (steps, wall time, particle-steps/s, worst dt ratio, reallocations).
     Raises Unstable (frames already handed to on_frame are kept by the caller).
@@ -101,9 +116,11 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
 
     step = step or make_step(scene, particles)
     search = neighbor_search(scene)
-    chunk = make_chunk(step, scene.steps_per_frame)
+    chunk = make_chunk(step, scene.steps_per_frame, probes)
     state = initial_state(scene, particles)
     nbrs = allocate(search, state) if nbrs is None else nbrs
+    if on_probes:
+        on_probes(np.zeros(1), jax.tree.map(lambda a: np.asarray(a)[None], probes(state, params)))
     if on_frame:
         on_frame(0, state)
     n_realloc, worst_ratio, compile_s = 0, 0.0, None
@@ -112,7 +129,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     for k in range(1, scene.n_frames + 1):
         t0 = _time.perf_counter()
         for attempt in range(1, MAX_REALLOCATIONS + 2):
-            new, new_nbrs, rep = chunk(state, params, nbrs)
+            new, new_nbrs, rep, samples = chunk(state, params, nbrs)
             bad_step = int(rep["first_bad_step"])
             # An overflowed chunk is redone first (its instability may be the missing pairs);
             # one that is still unstable with more room is reported as unstable.
@@ -132,11 +149,15 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         else:
             run_s += dt_chunk
         if bad_step >= 0:
+            if on_probes:  # the steps before the bad one are kept
+                _hand_probes(on_probes, scene, k, samples, bad_step)
             step_no = (k - 1) * scene.steps_per_frame + bad_step + 1
             raise Unstable(describe_bad(scene, particles, new, int(rep["first_bad"]), step_no,
                                         step_no * scene.dt))
         state, nbrs = new, new_nbrs
         worst_ratio = max(worst_ratio, scene.dt / float(rep["min_dt_bound"]))
+        if on_probes:
+            _hand_probes(on_probes, scene, k, samples, scene.steps_per_frame)
         if on_frame:
             on_frame(k, state)
         if progress:
