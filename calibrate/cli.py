@@ -78,7 +78,7 @@ def json_ready(x):
 def main(args) -> int:
     import jax
 
-    from sphjax import case
+    from sphjax import case, probes
 
     from . import observations, plots
     from .fit import Fit
@@ -95,7 +95,8 @@ def main(args) -> int:
         sets.append('precision="float64"')
     cfg = case.load(args.case, sets)
     if Path(args.data).is_file():
-        obs = observations.load(args.data, t_end=cfg["t_end"])
+        obs = observations.load(args.data, t_end=cfg["t_end"],
+                                probes=probes.columns(cfg["probes"]))
     else:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
     for warning in case.warnings(cfg):

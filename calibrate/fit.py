@@ -20,6 +20,7 @@ import numpy as np
 from sphjax import case
 from sphjax.case import CaseError
 from sphjax.ensemble import PARAM_KEYS
+from sphjax.probes import make_probes
 
 from . import optim
 from .model import ForwardModel
@@ -67,7 +68,9 @@ class Fit:
         if capacity_multiplier is None:
             capacity_multiplier = max(2.0, cfg["neighbors.capacity_multiplier"])
         self.model = ForwardModel(self.scene, self.particles, obs, window=window,
-                                  capacity_multiplier=capacity_multiplier)
+                                  capacity_multiplier=capacity_multiplier,
+                                  probe_specs=cfg["probes"],
+                                  probe_sample=make_probes(cfg, self.particles))
         self.obs_v = jnp.asarray(obs.value, dtype)
         scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
         self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)

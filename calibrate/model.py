@@ -2,7 +2,9 @@
 `lax.scan` rollout (one outer scan over output frames, each an inner scan of checkpointed steps).
 
 Observations are predicted from the frames (every `output_interval`) by linear interpolation in
-time; the observables are those of `sphjax.observe` (smooth column integrals, the foremost particle).
+time; the observables are those of `sphjax.observe` (smooth column integrals, the foremost particle)
+and the case's probes (`sphjax.probes`, the `probe:<column>` quantities; at the frames too, so a
+short pressure peak needs a short output_interval).
 The neighbour list is allocated once, generously, outside the differentiated function; every
 evaluation returns its overflow flag, which the fit driver checks.
 """
@@ -14,10 +16,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sphjax import Phase, observe, rollout
+from sphjax import Phase, observe, probes as probes_mod, rollout
+from sphjax.case import CaseError
 from sphjax.step import make_step, neighbor_search
 
-from .observations import NEEDS_X
+from .observations import NEEDS_X, PROBE
 
 
 def interpolation(t_obs, frame_times):
@@ -34,10 +37,12 @@ class ForwardModel:
     """forward(params) -> (predictions (n_obs,), aux dict(overflow, unstable))."""
 
     def __init__(self, scene, particles, obs, *, capacity_multiplier: float = 2.0,
-                 window: float | None = None):
+                 window: float | None = None, probe_specs=(), probe_sample=None):
         """window: cut the gradient every `window` seconds (truncated backpropagation: each
         window's observations are differentiated through that window only), for long,
-        chaotic rollouts whose full-horizon gradients explode (DESIGN.md)."""
+        chaotic rollouts whose full-horizon gradients explode (DESIGN.md).
+        probe_specs, probe_sample: the case's [[probes]] (cfg["probes"]) and their
+        `sphjax.probes.make_probes` sample function, for `probe:<column>` observations."""
         self.scene, self.particles, self.obs = scene, particles, obs
         nf = scene.n_fluid
         dtype = jnp.dtype(scene.precision)
@@ -57,11 +62,18 @@ class ForwardModel:
         self.stations = jnp.asarray(stations if stations else [0.0], dtype)
         col = {s: i for i, s in enumerate(stations)}
         n_s = len(self.stations)
+        self.probe_specs, self.probe_sample = list(probe_specs), probe_sample
+        probe_col = {c: 2 * n_s + 2 + i for i, c in enumerate(probes_mod.columns(self.probe_specs))}
+        for q in obs.quantity:
+            if q.startswith(PROBE) and q[len(PROBE):] not in probe_col:
+                raise CaseError(f"quantity {q!r}: no probe {q[len(PROBE):]!r} in the case "
+                                f"(its probes: {', '.join(probe_col) or 'none'})")
         # column of each observation in the per-frame observable vector
-        # [sediment_height(S), free_surface(S), water_front, sediment_front]
+        # [sediment_height(S), free_surface(S), water_front, sediment_front, probes(C)]
         self.column = np.array([
             col[float(x)] if q == "sediment_height" else n_s + col[float(x)] if q == "free_surface"
-            else 2 * n_s if q == "water_front" else 2 * n_s + 1
+            else 2 * n_s if q == "water_front" else 2 * n_s + 1 if q == "sediment_front"
+            else probe_col[q[len(PROBE):]]
             for q, x in zip(obs.quantity, obs.x)])
         phase = particles.phase[:nf]
         self.sed = jnp.asarray(phase == Phase.SEDIMENT)
@@ -72,7 +84,7 @@ class ForwardModel:
         self.mass = jnp.asarray(particles.mass[:nf], dtype)
         self.b = 2.0 * scene.h
 
-    def observables(self, state):
+    def observables(self, state, params):
         nf, dp = self.scene.n_fluid, self.scene.dp
         pos = state.position[:nf]
         vol = self.mass / state.density[:nf]
@@ -80,7 +92,9 @@ class ForwardModel:
         fs_h = observe.free_surface_height(pos, vol, self.fluid, self.stations, self.b)
         wf = observe.front(pos, dp, self.water) if self.has_water else jnp.zeros((), pos.dtype)
         sf = observe.front(pos, dp, self.sed) if self.has_sediment else jnp.zeros((), pos.dtype)
-        return jnp.concatenate([sed_h, fs_h, wf[None], sf[None]])
+        probe = ([probes_mod.flat(self.probe_sample(state, params), self.probe_specs)]
+                 if self.probe_specs else [])
+        return jnp.concatenate([sed_h, fs_h, wf[None], sf[None], *probe])
 
     def forward(self, params):
         def frame(carry, k):
@@ -90,11 +104,11 @@ class ForwardModel:
                 st = jax.tree.map(lambda a: jnp.where(cut, jax.lax.stop_gradient(a), a), st)
             (st, nb, rep), _ = rollout.scan_steps(self.step, st, params, nb,
                                                   self.scene.steps_per_frame, checkpoint=True)
-            return (st, nb), (self.observables(st), rep["first_bad_step"] >= 0)
+            return (st, nb), (self.observables(st, params), rep["first_bad_step"] >= 0)
 
         (st, nb), (series, bad) = jax.lax.scan(frame, (self.state0, self.nbrs0),
                                                jnp.arange(self.n_frames))
-        series = jnp.concatenate([self.observables(self.state0)[None], series])  # (F+1, C)
+        series = jnp.concatenate([self.observables(self.state0, params)[None], series])  # (F+1, C)
         col = jnp.asarray(self.column)
         pred = (1 - self.a1) * series[self.k0, col] + self.a1 * series[self.k0 + 1, col]
         return pred, dict(overflow=nb.did_buffer_overflow, unstable=jnp.any(bad))

@@ -10,7 +10,9 @@ Format (header required; `#` lines are comments; one observation per row):
 
 quantity: sediment_height (m, the sediment surface at station x: also what a sediment profile
 at time t is, point by point), free_surface (m, top of all fluid at x), water_front or
-sediment_front (m, from the back wall; x empty). t in s; weight optional (default 1).
+sediment_front (m, from the back wall; x empty), probe:<column> (a [[probes]] gauge or sensor of
+the case: its name, or name_u / name_v for a velocity probe, as in probes.csv; in its units;
+x empty, the position is the case's). t in s; weight optional (default 1).
 The shipped data sets convert to this format with `from_dataset(name)`.
 """
 from __future__ import annotations
@@ -25,6 +27,7 @@ from sphjax import data
 from sphjax.case import CaseError
 
 QUANTITIES = ("sediment_height", "free_surface", "water_front", "sediment_front")
+PROBE = "probe:"  # + a column of sphjax.probes.columns(cfg["probes"])
 NEEDS_X = ("sediment_height", "free_surface")
 MIN_HEIGHT = 2e-3  # m: profile points thinner than this are left out of the shipped data sets
 
@@ -51,8 +54,9 @@ def _num(text, row, col, path):  # row: the file's line number
     return v
 
 
-def load(path, *, t_end: float | None = None) -> Observations:
-    """Read and validate an observation CSV (one-line CaseError on any bad row)."""
+def load(path, *, t_end: float | None = None, probes=None) -> Observations:
+    """Read and validate an observation CSV (one-line CaseError on any bad row).
+    probes: the case's probe columns (sphjax.probes.columns) that `probe:<column>` may name."""
     p = Path(path)
     if not p.is_file():
         raise CaseError(f"observation file {str(path)!r} not found")
@@ -67,9 +71,11 @@ def load(path, *, t_end: float | None = None) -> Observations:
     span = f"0..{t_end:g} s" if t_end is not None else "t >= 0"
     for i, r in rows[1:]:
         r = [c.strip() for c in r] + [""] * (5 - len(r))
-        if r[0] not in QUANTITIES:
+        if r[0].startswith(PROBE):
+            _check_probe(r[0], probes, i, path)
+        elif r[0] not in QUANTITIES:
             raise CaseError(f"{path}: line {i}, quantity = {r[0]!r}: expected one of "
-                            f"{', '.join(QUANTITIES)}")
+                            f"{', '.join(QUANTITIES)}, probe:<name>")
         tt = _num(r[1], i, "t", path)
         if tt < 0 or (t_end is not None and tt > t_end + 1e-9):
             raise CaseError(f"{path}: line {i}, t = {tt}: outside the simulated {span} "
@@ -87,6 +93,14 @@ def load(path, *, t_end: float | None = None) -> Observations:
     if not q:
         raise CaseError(f"{path}: no observations")
     return Observations(tuple(q), np.array(t), np.array(x), np.array(v), np.array(w))
+
+
+def _check_probe(quantity, probes, i, path):
+    name = quantity[len(PROBE):]
+    if probes is not None and name not in probes:
+        known = ", ".join(probes) if probes else "none: add [[probes]] to the case file"
+        raise CaseError(f"{path}: line {i}, quantity = {quantity!r}: no probe {name!r} in the "
+                        f"case (its probes: {known})")
 
 
 def save(obs: Observations, path, comment: str = ""):

@@ -1,0 +1,48 @@
+"""`sphjax run` of a case with [[probes]]: /probes in run.h5, probes.csv, probes.png."""
+import h5py
+import numpy as np
+
+from sphjax import case
+from sphjax.cli import main
+
+
+def test_lobovsky_case_validates_without_warnings():
+    cfg = case.load("dam_break_lobovsky")
+    assert case.warnings(cfg) == []
+    assert [p["name"] for p in cfg["probes"]] == ["H1", "H2", "H3", "H4", "P1", "P2"]
+    scene, _, _ = case.build(cfg)
+    assert scene.n_fluid == 60 * 30
+
+
+def test_lobovsky_two_frames_write_probes(tmp_path, capsys):
+    """Two frames at dp 0.05, probes every 2nd step: the datasets are documented, H1 (in the
+    column) reads about H = 0.3 m at the start and the gauges beyond the front read 0."""
+    assert main(["run", "dam_break_lobovsky", "--out", str(tmp_path), "--quiet", "--set", "dp=0.05",
+                 "--set", "t_end=0.04", "--set", "probe_interval=0.00125"]) == 0
+    with h5py.File(tmp_path / "run.h5") as f:
+        g = f["probes"]
+        dt = f.attrs["dt"]
+        assert g.attrs["every_steps"] == 2 and np.isclose(g.attrs["interval"], 2 * dt)
+        t = g["time"][()]
+        n_steps = round(0.04 / dt)
+        assert len(t) == n_steps // 2 + 1 and t[0] == 0 and np.isclose(t[-1], n_steps * dt)
+        assert g["H1"].shape == t.shape and g["H1"].attrs["units"] == "m"
+        assert g["P1"].attrs["units"] == "Pa" and g["P1"].attrs["kind"] == "pressure"
+        assert np.isclose(g["P1"].attrs["y"], 0.003)
+        assert abs(g["H1"][0] - 0.3) < 0.01 and np.all(g["H4"][()] == 0)
+    lines = (tmp_path / "probes.csv").read_text().splitlines()
+    assert lines[0].startswith("# units: time s, H1 m") and lines[1] == "time,H1,H2,H3,H4,P1,P2"
+    assert len(lines) == len(t) + 2
+    assert (tmp_path / "probes.png").stat().st_size > 0
+
+
+def test_velocity_probe_columns(tmp_path):
+    """A case of the user's own with a velocity probe: columns name_u, name_v."""
+    src = case.load("still_tank")["_text"]
+    path = tmp_path / "tank.toml"
+    path.write_text(src + '\n[[probes]]\nname = "v"\nkind = "velocity"\nx = 0.25\ny = 0.25\n')
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--quiet", "--set", "dp=0.05",
+                 "--set", "t_end=0.05", "--set", "output_interval=0.05"]) == 0
+    assert (tmp_path / "o" / "probes.csv").read_text().splitlines()[1] == "time,v_u,v_v"
+    with h5py.File(tmp_path / "o" / "run.h5") as f:
+        assert f["probes/v"].shape[1] == 2 and f["probes/v"].attrs["units"] == "m/s"
