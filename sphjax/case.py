@@ -324,7 +324,7 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
         for part in parts[:-1]:
             if isinstance(node, list):
                 if not part.isdigit() or int(part) >= len(node):
-                    raise CaseError(f"--set {key}: no {part!r} in a list of {len(node)} blocks")
+                    raise CaseError(f"--set {key}: no {part!r} in a list of {len(node)} tables")
                 node = node[int(part)]
             else:
                 node = node.setdefault(part, {})

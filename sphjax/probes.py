@@ -58,8 +58,10 @@ UNITS = {"water_level": "m", "sediment_level": "m", "pressure": "Pa", "velocity"
 def columns(specs) -> list[str]:
     """Column names of the probes' series, in case order: a probe's name, or name_u, name_v for
     a velocity probe (probes.csv, and the `probe:<column>` quantities of calibration)."""
-    return [c for s in specs
-            for c in ([f"{s['name']}_u", f"{s['name']}_v"] if s["kind"] == "velocity" else [s["name"]])]
+    def of(s):
+        return [f"{s['name']}_u", f"{s['name']}_v"] if s["kind"] == "velocity" else [s["name"]]
+
+    return [c for s in specs for c in of(s)]
 
 
 def flat(samples: dict, specs, xp=jnp):
@@ -131,7 +133,8 @@ def make_probes(cfg, particles):
             w = shepard(shepard_weights(pts, pos, vol, h), eps)
             if kind == "pressure":
                 p = eos.pressure(rho, rho0, params.c0)   # (Nf,), carried to each sensor's y:
-                carried = p[None, :] + rho[None, :] * params.gravity * (pos[None, :, 1] - pts[:, 1:2])
+                lift = pos[None, :, 1] - pts[:, 1:2]    # (P, Nf) y_j - y, m
+                carried = p[None, :] + rho[None, :] * params.gravity * lift
                 vals = jnp.sum(w * carried, axis=1)
             else:
                 vals = w @ state.velocity[:nf]

@@ -37,12 +37,24 @@ def test_lobovsky_two_frames_write_probes(tmp_path, capsys):
 
 
 def test_velocity_probe_columns(tmp_path):
-    """A case of the user's own with a velocity probe: columns name_u, name_v."""
+    """A velocity probe is one (T, 2) dataset and two CSV columns name_u, name_v (written from
+    made-up samples: no run needed)."""
+    from sphjax import io
+
     src = case.load("still_tank")["_text"]
     path = tmp_path / "tank.toml"
-    path.write_text(src + '\n[[probes]]\nname = "v"\nkind = "velocity"\nx = 0.25\ny = 0.25\n')
-    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--quiet", "--set", "dp=0.05",
-                 "--set", "t_end=0.05", "--set", "output_interval=0.05"]) == 0
-    assert (tmp_path / "o" / "probes.csv").read_text().splitlines()[1] == "time,v_u,v_v"
-    with h5py.File(tmp_path / "o" / "run.h5") as f:
-        assert f["probes/v"].shape[1] == 2 and f["probes/v"].attrs["units"] == "m/s"
+    path.write_text(src + '\n[[probes]]\nname = "v"\nkind = "velocity"\nx = 0.25\ny = 0.25\n'
+                    '\n[[probes]]\nname = "L"\nkind = "water_level"\nx = 0.25\n')
+    cfg = case.load(path, ["dp=0.05"])
+    scene, particles, params = case.build(cfg)
+    w = io.RunWriter(tmp_path / "run.h5", scene, particles, cfg, params, "test")
+    w.write_probes(np.array([0.0, 0.1]), {"v": np.array([[1.0, 2.0], [3.0, 4.0]]),
+                                          "L": np.array([0.5, 0.49])})
+    w.write_probes(np.array([0.2]), {"v": np.array([[5.0, 6.0]]), "L": np.array([0.48])})
+    w.close()
+    run = io.read_run(tmp_path / "run.h5")
+    assert run["probes"]["names"] == ["v", "L"] and run["probes"]["series"]["v"].shape == (3, 2)
+    io.write_probes_csv(run, tmp_path / "probes.csv")
+    lines = (tmp_path / "probes.csv").read_text().splitlines()
+    assert lines[0] == "# units: time s, v_u m/s, v_v m/s, L m"
+    assert lines[1] == "time,v_u,v_v,L" and lines[4] == "0.2,5,6,0.48"

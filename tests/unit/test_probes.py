@@ -75,7 +75,7 @@ def test_point_without_fluid_reads_zero_and_samples_are_differentiable():
     out = jax.jit(sample)(state, params)
     assert float(out["p_air"]) == 0.0 and out["v_mid"].shape == (2,)
     total = lambda pos: sum(jnp.sum(v) for v in sample(state.replace(position=pos), params).values())
-    g = jax.grad(total)(state.position)
+    g = jax.jit(jax.grad(total))(state.position)
     assert np.all(np.isfinite(np.asarray(g))) and float(jnp.abs(g).max()) > 0
 
 
