@@ -47,7 +47,9 @@ class ForwardModel:
         nf = scene.n_fluid
         dtype = jnp.dtype(scene.precision)
         self.step = make_step(scene, particles)
-        self.state0 = rollout.initial_state(scene, particles)
+        # No exclusion in fits: a particle that would be excluded flags the evaluation (the
+        # first_bad_step of the report), as an instability does.
+        self.state0 = rollout.initial_state(scene, particles).replace(active=None)
         search = neighbor_search(scene)
         self.nbrs0 = search.allocate(self.state0.position)
         extra = int(math.ceil(self.nbrs0.idx.shape[1] * (capacity_multiplier - 1.0)))

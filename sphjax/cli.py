@@ -47,7 +47,11 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
               file=sys.stderr)
         plot_dir(out, cfg)
         raise SystemExit(3)
-    writer.close()
+    writer.close(exclusions=summary["exclusions"])
+    if summary["excluded"]:
+        print(f"{summary['excluded']} stray fluid particle(s) were excluded (stop_after_excluded "
+              f"= {scene.stop_after_excluded:g} of {scene.n_fluid}): see summary.json "
+              f"'exclusions' and run.h5 /exclusions", file=sys.stderr)
     summary.pop("final_state")
     summary.update(n_fluid=scene.n_fluid, n_total=scene.n_total, dt=scene.dt)
     if summary["worst_dt_ratio"] > DT_TOLERANCE:

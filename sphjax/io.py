@@ -69,6 +69,11 @@ class RunWriter:
         k = self.f["time"].shape[0]
         self.f["time"].resize((k + 1,))
         self.f["time"][k] = float(state.time)
+        if state.active is not None:
+            if "active" not in self.f:
+                self.f.create_dataset("active", shape=(0, self.n), maxshape=(None, self.n),
+                                      dtype="i1", chunks=(1, self.n))
+            data["active"] = np.asarray(state.active, np.int8)
         for name, arr in data.items():
             ds = self.f[name]
             ds.resize((k + 1,) + ds.shape[1:])
@@ -77,7 +82,12 @@ class RunWriter:
         self.times.append(float(state.time))
         write_xdmf(self.path, self.times, self.n)
 
-    def close(self, status="complete"):
+    def close(self, status="complete", exclusions=()):
+        """exclusions: rollout.simulate's records, written as /exclusions (E, 6): particle,
+        time s, x m, y m, |v| m/s, rho/rho0 at the moment each was taken out."""
+        cols = ("particle", "time", "x", "y", "speed", "rho_ratio")
+        table = np.array([[r[c] for c in cols] for r in exclusions], np.float64).reshape(-1, 6)
+        self.f.create_dataset("exclusions", data=table).attrs["columns"] = list(cols)
         self.f.attrs["status"] = status
         self.f.close()
 
@@ -148,10 +158,14 @@ def write_xdmf(h5_path, times, n: int):
 
 
 def read_run(path) -> dict:
-    """Every dataset of a run file as numpy arrays, plus the root attributes under 'attrs'."""
+    """Every dataset of a run file as numpy arrays, plus the root attributes under 'attrs'.
+    The positions of particles excluded in a frame (`/active` 0) read as NaN."""
     with h5py.File(path, "r") as f:
         out = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
         out["attrs"] = dict(f.attrs)
+        if "active" in out:  # excluded particles: NaN positions, which observe.py ignores
+            gone = out["active"] == 0
+            out["position"] = np.where(gone[..., None], np.nan, out["position"])
         if "probes" in f:
             out["probes"] = _read_probes(f["probes"])
     return out

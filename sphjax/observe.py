@@ -1,6 +1,7 @@
 """Observables of a particle state (jnp; usable inside jit and under grad).
 
-Each takes fluid positions `pos` (Nf, 2) and returns a scalar or a small array.
+Each takes fluid positions `pos` (Nf, 2) and returns a scalar or a small array. A NaN
+position (an excluded particle, as `io.read_run` returns it) counts for nothing.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ def front(pos, dp: float, mask=None):
     measured to lead this front by a median 1.2 dp on the Birnbaum slump, a bias a fit absorbs
     into the rheology.)"""
     x = pos[:, 0] if mask is None else jnp.where(mask, pos[:, 0], -jnp.inf)
+    x = jnp.where(jnp.isnan(x), -jnp.inf, x)  # an excluded particle (NaN in io.read_run)
     return jnp.max(x) + 0.5 * dp
 
 
@@ -48,7 +50,8 @@ def relative_rms(exact, simulated):
 # the bump is divided by its part inside the fluid, so the wall does not halve the reading.
 
 def _w1(s, b):
-    u = jnp.clip(1.0 - (s / b) ** 2, 0.0, None)
+    u = 1.0 - (s / b) ** 2
+    u = jnp.where(u > 0.0, u, 0.0)  # 0 outside the bump, and for a NaN (excluded) position
     return 15.0 / (16.0 * b) * u * u
 
 

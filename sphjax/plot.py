@@ -189,7 +189,7 @@ def front_vs_data(run, dataset: str, out_dir) -> float:
     """Sediment front against a data set of `data.DATASETS`, with the eq. 26 error."""
     nf, sed, _ = _sediment_arrays(run)
     dp = float(run["attrs"]["dp"])
-    x = np.array([p[sed, 0].max() + 0.5 * dp for p in run["position"][:, :nf]])
+    x = np.array([np.nanmax(p[sed, 0]) + 0.5 * dp for p in run["position"][:, :nf]])
     t_obs, x_obs = data.DATASETS[dataset]()
     err = data.front_error(t_obs, x_obs, run["time"], x)
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)

@@ -124,7 +124,8 @@ def make_probes(cfg, particles):
         for kind in masks:
             if by_kind[kind]:
                 xs = jnp.asarray([s["x"] for s in by_kind[kind]], dtype)
-                vals = level[kind](pos, vol, masks[kind], xs, 2.0 * h, walls)
+                mask = masks[kind] if state.active is None else masks[kind] & state.active[:nf]
+                vals = level[kind](pos, vol, mask, xs, 2.0 * h, walls)
                 out.update({s["name"]: vals[i] for i, s in enumerate(by_kind[kind])})
         for kind in ("pressure", "velocity"):
             if not by_kind[kind]:
