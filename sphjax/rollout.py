@@ -121,7 +121,7 @@ def describe_bad(scene, particles, state: State, index: int, step_no: int, t: fl
 
 
 def simulate(scene, particles, params, *, step=None, on_frame: Callable | None = None,
-             progress: bool = True, stream=sys.stderr, nbrs=None, probes=None,
+             progress: bool = True, stream=None, nbrs=None, probes=None,
              on_probes: Callable | None = None):
     """Run the scene to its last frame. Calls on_frame(k, state) for k = 0..n_frames.
     probes: sample(state, params) -> {name: value}, sampled after every step inside the scan;
@@ -134,6 +134,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     """
     from .step import make_step, neighbor_search
 
+    stream = sys.stderr if stream is None else stream
     step = step or make_step(scene, particles)
     search = neighbor_search(scene)
     chunk = make_chunk(step, scene.steps_per_frame, probes)
@@ -192,7 +193,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         if on_frame:
             on_frame(k, state)
         if progress:
-            _progress(scene, k, run_s, t_start, stream)
+            _progress(scene, k, run_s, t_start, stream, excluded=len(exclusions))
     n_steps = scene.n_frames * scene.steps_per_frame
     timed_steps = max(n_steps - scene.steps_per_frame, 1)
     if progress:
@@ -232,7 +233,7 @@ def _record_exclusions(scene, particles, excluded, records, frame, bad_step, str
             f"(now {scene.cfl}) or dp, or raise `c0`/`alpha`")
 
 
-def _progress(scene, k, run_s, t_start, stream):
+def _progress(scene, k, run_s, t_start, stream, *, excluded=0):
     """One \\r-rewritten line: simulated time, frame, steps/s and ETA. The first frame includes
     compilation and has no rate yet: it says so (with its time) instead of a NaN rate."""
     t_sim = k * scene.steps_per_frame * scene.dt
@@ -244,4 +245,6 @@ def _progress(scene, k, run_s, t_start, stream):
     else:
         rate = f"compiling + first frame: {_time.perf_counter() - t_start:.1f} s"
     line = f"t = {t_sim:.3f}/{t_end:.3f} s  frame {k}/{scene.n_frames}  {rate}"
+    if excluded:
+        line += f"  excluded {excluded}"
     print(f"\r{line:<72}", end="", file=stream, flush=True)

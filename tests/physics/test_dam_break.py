@@ -6,12 +6,16 @@ every run, not re-fitted) <= 3 %, the residual height against Table 6 <= 2 % (RE
 "Validation"). The raw front error (~12 %, the lag itself) is printed, not bounded.
 """
 import numpy as np
+import pytest
 
 from sphjax import data, observe
 
 
-def test_dam_break_against_martin_moyce(run_case):
-    scene, particles, frames, summary = run_case("dam_break", "dp=0.04")
+@pytest.mark.parametrize("integrator", ["predictor_corrector", "verlet"])
+def test_dam_break_against_martin_moyce(run_case, integrator):
+    """The paper's scheme and the one-evaluation velocity Verlet meet the same bounds."""
+    scene, particles, frames, summary = run_case("dam_break", "dp=0.04",
+                                                 f'integrator="{integrator}"')
     nf, dp = scene.n_fluid, scene.dp
     t = np.array([float(f.time) for f in frames])
     x = np.array([float(observe.front(f.position[:nf], dp)) for f in frames])

@@ -1,0 +1,48 @@
+"""Density diffusion (delta-SPH, physics/density_diffusion.py) on the still tank: the Fourtakas
+form removes the pressure noise of plain WCSPH without drifting the hydrostatic column.
+
+Measured (dp = 0.05, 1.5 s, mean over the last 0.5 s): noise std(p - rho g (H - y)) below the
+top three rows 11 % of rho g H without diffusion, 0.8 % with Fourtakas; floor-row and wall-column
+pressure +3.7 % and +3.4 % of rho g (H - y) with it (+8.9 % and +12.9 % without; at dp 0.025
++3.6 % / +3.0 % with, +3.2 % / +4.3 % without: a bias of the walls that diffusion neither
+causes nor removes)."""
+import numpy as np
+import pytest
+
+from sphjax.physics import eos
+
+H, C0, RHO_G = 0.5, 32.0, 1000.0 * 9.81
+
+
+def _pressure_errors(scene, particles, frames, last_s=0.5, interval=0.05):
+    nf, dp = scene.n_fluid, scene.dp
+    rho0 = particles.rho0[:nf]
+    floor, wall, noise = [], [], []
+    for f in frames[-int(round(last_s / interval)):]:
+        pos = np.asarray(f.position[:nf])
+        p = np.asarray(eos.pressure(np.asarray(f.density[:nf]), rho0, C0))
+        exact = RHO_G * (H - pos[:, 1])
+        deep = pos[:, 1] < H - 3 * dp
+        at_floor = pos[:, 1] < 0.95 * dp
+        at_wall = deep & ((pos[:, 0] < dp) | (pos[:, 0] > 0.5 - dp))
+        floor.append(p[at_floor].mean() / exact[at_floor].mean() - 1.0)
+        wall.append(p[at_wall].mean() / exact[at_wall].mean() - 1.0)
+        noise.append(np.std(p[deep] - exact[deep]) / (RHO_G * H))
+    return np.mean(floor), np.mean(wall), np.mean(noise)
+
+
+@pytest.mark.parametrize("integrator", ["verlet"])
+def test_fourtakas_keeps_the_still_tank_hydrostatic_and_quiet(run_case, integrator):
+    runs = {form: run_case("still_tank", "dp=0.05", "t_end=1.5", f'integrator="{integrator}"',
+                           f'physics.density_diffusion="{form}"')
+            for form in ("none", "fourtakas")}
+    (floor, wall, noise), (_, _, noise_plain) = (
+        _pressure_errors(*runs[form][:3]) for form in ("fourtakas", "none"))
+    print(f"fourtakas: floor {100 * floor:+.2f} %, wall {100 * wall:+.2f} %, noise "
+          f"{100 * noise:.2f} % (none: {100 * noise_plain:.2f} %)")
+    assert abs(floor) < 0.05 and abs(wall) < 0.05, (floor, wall)
+    assert noise < 0.3 * noise_plain, (noise, noise_plain)
+    # the column neither rose nor sank: the free surface within one spacing of H
+    scene, _, frames, _ = runs["fourtakas"]
+    top = np.asarray(frames[-1].position[:scene.n_fluid, 1]).max() + 0.5 * scene.dp
+    assert abs(top - H) < scene.dp

@@ -1,0 +1,52 @@
+"""A stray particle is excluded and the run goes on (issue 14): one particle of a still tank is
+given a speed above c0 at t = 0; it is taken out at the first step, parked above the tank, and
+the count, time and place are reported in summary.json and run.h5; the rest stays hydrostatic
+and every observable ignores the parked particle."""
+import dataclasses
+import json
+
+import h5py
+import numpy as np
+
+from sphjax import case, io, observe
+from sphjax.cli import run_case
+
+INJECTED = 7
+
+
+def _with_bad_particle(particles, c0):
+    vel = particles.velocity.copy()
+    vel[INJECTED] = [0.0, -2.0 * c0]  # faster than c0: excluded at the first step
+    return dataclasses.replace(particles, velocity=vel)
+
+
+def test_an_injected_bad_particle_is_excluded_and_the_run_completes(tmp_path, monkeypatch, capsys):
+    cfg = case.load("still_tank", ["dp=0.05", "t_end=0.2", "output_interval=0.05"])
+    build = case.build
+
+    def bad_build(c):
+        scene, particles, params = build(c)
+        return scene, _with_bad_particle(particles, c["c0"]), params
+
+    monkeypatch.setattr(case, "build", bad_build)
+    summary = run_case(cfg, tmp_path, progress=True)
+    err = capsys.readouterr().err
+    assert summary["excluded"] == 1
+    (rec,) = json.loads((tmp_path / "summary.json").read_text())["exclusions"]
+    assert rec["particle"] == INJECTED and rec["speed"] > cfg["c0"]
+    assert 0.0 < rec["time"] <= 2 * summary["dt"]
+    assert f"excluded particle {INJECTED} (water)" in err and "1 stray fluid particle" in err
+    with h5py.File(tmp_path / "run.h5") as f:
+        assert f.attrs["status"] == "complete"
+        table = f["exclusions"][()]
+        assert table.shape == (1, 6) and int(table[0, 0]) == INJECTED
+        active = f["active"][()]
+    assert active[0].all() and not active[-1][INJECTED] and active[-1].sum() == len(active[-1]) - 1
+    run = io.read_run(tmp_path / "run.h5")
+    nf = summary["n_fluid"]
+    pos = run["position"][-1, :nf]
+    assert np.isnan(pos[INJECTED]).all() and np.isfinite(np.delete(pos, INJECTED, 0)).all()
+    # observables ignore it: the front is the wall side of the water, the others are in the tank
+    assert np.isfinite(float(observe.front(pos, cfg["dp"])))
+    assert float(observe.front(pos, cfg["dp"])) <= 0.5 + cfg["dp"]
+    assert np.delete(pos, INJECTED, 0)[:, 1].max() < 0.5
