@@ -1,11 +1,21 @@
-"""sphjax: differentiable 2D weakly-compressible SPH for dam breaks over sediment (JAX)."""
+"""sphjax: differentiable 2D weakly-compressible SPH for dam breaks over sediment (JAX).
+
+The names below are imported on first use (PEP 562): importing jax_md runs a computation, which
+starts the XLA backend, and a multi-process run must call `jax.distributed.initialize` before
+that (`sphjax ensemble --coordinator ...`, sphjax/distributed.py)."""
+import importlib
+
 __version__ = "0.1.0"
 
-from .case import CaseError, build, load  # noqa: E402
-from .rollout import Unstable, scan_steps, simulate  # noqa: E402
-from .scene import Particles, Scene  # noqa: E402
-from .state import Params, Phase, State  # noqa: E402
-from .step import make_step  # noqa: E402
+_EXPORTS = {"CaseError": "case", "build": "case", "load": "case", "Unstable": "rollout",
+            "scan_steps": "rollout", "simulate": "rollout", "Particles": "scene",
+            "Scene": "scene", "Params": "state", "Phase": "state", "State": "state",
+            "make_step": "step"}
 
-__all__ = ["CaseError", "Params", "Particles", "Phase", "Scene", "State", "Unstable", "build",
-           "load", "make_step", "scan_steps", "simulate"]
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -98,6 +98,10 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
 
 
 def _ensemble(args) -> int:
+    from . import distributed
+
+    # before jax_md is imported; several processes: the same command in each (README)
+    distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     from . import case, ensemble
 
     varies = [ensemble.parse_vary(v) for v in args.vary]
@@ -107,13 +111,14 @@ def _ensemble(args) -> int:
     for warning in case.warnings(cfgs[0]):
         print(warning, file=sys.stderr)
     out = Path(args.out or f"runs/{cfgs[0]['name']}_ensemble")
-    out.mkdir(parents=True, exist_ok=True)
     run_ensemble(cfgs, keys, grid, out, progress=not args.quiet)
     return 0
 
 
 def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
-    """Run validated member configs as one batch into `out` (ensemble.h5, summary PNGs/JSON)."""
+    """Run validated member configs as one batch into `out` (ensemble.h5, summary PNGs/JSON).
+    Several processes (after distributed.initialize): every process runs this, its own
+    members on its own devices; only process 0 creates `out` and writes into it."""
     import jax
 
     if cfgs[0]["precision"] == "float64":
@@ -121,18 +126,28 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
     from . import ensemble, io, plot
 
     scene, particles, params = ensemble.batch(cfgs)
-    print(f"{len(cfgs)} members of {cfgs[0]['name']} ({', '.join(keys)}), {scene.n_fluid} fluid "
-          f"particles each, {jax.device_count()} device(s)", file=sys.stderr)
-    writer = io.EnsembleWriter(out / "ensemble.h5", scene, particles, cfgs[0], keys, grid,
-                               [c["c0"] for c in cfgs], __version__)
-    try:
+    rank, writer = jax.process_index(), None
+    if rank == 0:
+        print(f"{len(cfgs)} members of {cfgs[0]['name']} ({', '.join(keys)}), {scene.n_fluid} "
+              f"fluid particles each, {jax.device_count()} device(s) in "
+              f"{jax.process_count()} process(es)", file=sys.stderr)
+        out.mkdir(parents=True, exist_ok=True)
+        writer = io.EnsembleWriter(out / "ensemble.h5", scene, particles, cfgs[0], keys, grid,
+                                   [c["c0"] for c in cfgs], __version__)
+    try:  # on_frame on every process: the frame is gathered from all of them
         summary = ensemble.simulate_ensemble(scene, particles, params, progress=progress,
-                                             on_frame=lambda k, s: writer.write(s))
+                                             on_frame=lambda k, s: writer and writer.write(s))
     except Exception as e:
-        writer.close(status=str(e))
+        if writer:
+            writer.close(status=str(e))
         raise
+    summary.pop("final_states"), summary.pop("sharded_states")
+    local = summary.pop("local_members")
+    if rank > 0:
+        print(f"process {rank} of {jax.process_count()}: members {local} done in "
+              f"{summary['wall_s']:.1f} s; process 0 writes {out}", file=sys.stderr)
+        return summary
     writer.close()
-    summary.pop("final_states")
     cfg = cfgs[0]
     stations = cfg["observe.stations"]
     if stations:
@@ -142,7 +157,8 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
     summary.update(keys=keys, values=grid.tolist())
     (out / "ensemble.json").write_text(json.dumps(summary, indent=2))
     print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
-          f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s)", file=sys.stderr)
+          f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s); process 0 ran "
+          f"members {local}", file=sys.stderr)
     return summary
 
 
@@ -174,6 +190,10 @@ def main(argv=None) -> int:
     e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     e.add_argument("--out", help="output directory (default runs/<name>_ensemble)")
     e.add_argument("--quiet", action="store_true")
+    e.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="several processes: the address process 0 listens on (README)")
+    e.add_argument("--num-processes", type=int, metavar="P", help="several processes: P")
+    e.add_argument("--process-id", type=int, metavar="I", help="several processes: 0..P-1")
     e.set_defaults(func=_ensemble)
     from calibrate.cli import add_parser as add_calibrate
 
@@ -183,11 +203,15 @@ def main(argv=None) -> int:
     q.add_argument("--times", type=float, nargs="*", help="snapshot times, s")
     q.set_defaults(func=_plot)
     args = p.parse_args(argv)
-    from calibrate.fit import FitError
-
     try:
         return args.func(args)
-    except (CaseError, FitError) as e:
+    except Exception as e:
+        # imported only now: it imports jax_md, and `sphjax ensemble --coordinator` must start
+        # jax.distributed before that
+        from calibrate.fit import FitError
+
+        if not isinstance(e, (CaseError, FitError)):
+            raise
         print(f"error: {e}", file=sys.stderr)
         return 2
 

@@ -1,10 +1,12 @@
 """Batched ensembles: many `Params` in one compiled, vmapped rollout, laid out over every
-available device with jax.sharding (a 1-D `Mesh` over the ensemble axis).
+device of every process with jax.sharding (a 1-D `Mesh` over the ensemble axis).
 
 Only `Params` fields can vary: a key that changes the compiled scene (dp, c0 through the time
 step, a viscosity cap through the viscous limit, ...) is refused with a message. Multi-host:
-call `jax.distributed.initialize()` before `simulate_ensemble` (README); the mesh then spans
-every process's devices.
+every process calls `distributed.initialize` (jax.distributed.initialize) and then the same
+`simulate_ensemble`; each feeds and computes the members of its own devices, host reads are
+gathered from all processes (`to_host`), and the caller lets process 0 write (README,
+tests/ensemble/test_multihost.py).
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import time as _time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import case
@@ -80,79 +83,119 @@ def batch(cfgs):
     return scene, particles, params
 
 
-def ensemble_mesh(n_members: int):
-    """A 1-D mesh over the most devices that divide the ensemble evenly."""
-    devs = jax.devices()
-    d = max(k for k in range(1, len(devs) + 1) if n_members % k == 0)
-    return Mesh(np.array(devs[:d]), (AXIS,))
+def ensemble_mesh():
+    """A 1-D mesh over every device of every process (jax.devices() is global, ordered by
+    process), so no process is left out; the members are padded to a multiple of its size."""
+    return Mesh(np.array(jax.devices()), (AXIS,))
 
 
 def shard(tree, mesh):
-    """Lay the leading (ensemble) axis of every array of `tree` over the mesh."""
+    """Lay the leading (ensemble) axis of every host array of `tree` over the mesh. Each process
+    puts only the rows of its own devices (the same host value is expected on every process)."""
     sh = NamedSharding(mesh, PartitionSpec(AXIS))
-    return jax.tree.map(lambda x: jax.device_put(x, sh), tree)
+
+    def put(x):
+        x = np.asarray(x)
+        return jax.make_array_from_callback(x.shape, sh, lambda index: x[index])
+
+    return jax.tree.map(put, tree)
+
+
+def to_host(tree):
+    """Every leaf of a (sharded, possibly multi-process) pytree as a whole numpy array, on every
+    process. A collective: every process must call it at the same point."""
+    return multihost_utils.process_allgather(tree, tiled=True)
 
 
 def _stack(tree, n):
-    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), tree)
+    """Host copies of `tree` broadcast along a new leading axis of length n (no copy made)."""
+    return jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)), tree)
+
+
+def _pad(tree, n):
+    """Pad the leading axis to n rows by repeating the last member (its copies change nothing:
+    the batch's shared decisions, the rebuild pmax and the overflow check, see it twice)."""
+    return jax.tree.map(lambda x: np.concatenate([np.asarray(x)] + [np.asarray(x)[-1:]] *
+                                                 (n - len(x))), tree)
+
+
+def _rows(tree, n):
+    return jax.tree.map(lambda x: x[:n], tree)
 
 
 def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
                       stream=sys.stderr, mesh=None):
     """Run every member of a batched `params` (leading axis B) in one vmapped rollout.
 
-    on_frame(k, states) gets the batched State of frame k. One neighbour capacity serves the
-    batch; an overflow in any member reallocates for all and redoes the chunk. Returns a summary.
+    The members are laid out over `mesh` (default: every device of every process), padded to a
+    multiple of its size. on_frame(k, states) gets the batched State of frame k as numpy arrays
+    (B members, gathered from every process): pass it on every process or on none, and let
+    one process (jax.process_index() == 0) write files. One neighbour capacity serves the
+    batch; an overflow in any member reallocates for all and redoes the chunk. Returns a
+    summary: final_states (host, B members), sharded_states (on the devices, padded rows
+    included), local_members (the member indices this process computed), devices, processes.
     """
     n_b = int(jax.tree.leaves(params)[0].shape[0])
-    mesh = mesh or ensemble_mesh(n_b)
+    mesh = mesh or ensemble_mesh()
+    n_pad = -(-n_b // mesh.devices.size) * mesh.devices.size
     step = make_step(scene, particles, axis_name=AXIS)
     search = neighbor_search(scene)
+    rank0 = jax.process_index() == 0
 
     @jax.jit
     def chunk(states, ps, nbrs):
         def one(s, p, nb):
             (s, nb, rep), _ = scan_steps(step, s, p, nb, scene.steps_per_frame)
             return s, nb, rep
-        return jax.vmap(one, axis_name=AXIS)(states, ps, nbrs)
+        states, nbrs, rep = jax.vmap(one, axis_name=AXIS)(states, ps, nbrs)
+        # the few numbers the host needs per member, gathered in one collective per chunk
+        rep.update(overflow=nbrs.did_buffer_overflow,
+                   occupancy=jnp.sum(nbrs.idx < scene.n_total, axis=(1, 2)))
+        return states, nbrs, rep
 
     state0 = initial_state(scene, particles)
-    states = shard(_stack(state0, n_b), mesh)
-    params = shard(params, mesh)
-    nbrs = shard(_stack(search.allocate(state0.position), n_b), mesh)
+    states = shard(_stack(state0, n_pad), mesh)
+    params = shard(_pad(params, n_pad), mesh)
+    nbrs = shard(_stack(search.allocate(state0.position), n_pad), mesh)
     if on_frame:
-        on_frame(0, states)
+        on_frame(0, _rows(to_host(states), n_b))
     t_start, first_s, n_realloc = _time.perf_counter(), None, 0
     for k in range(1, scene.n_frames + 1):
         t0 = _time.perf_counter()
         for attempt in range(1, MAX_REALLOCATIONS + 2):
             new, new_nbrs, rep = chunk(states, params, nbrs)
-            if not bool(jnp.any(new_nbrs.did_buffer_overflow)):
+            rep = to_host(rep)
+            if not rep["overflow"].any():
                 break
             if attempt > MAX_REALLOCATIONS:
                 raise RuntimeError("neighbour list still overflows after reallocations")
-            worst = int(jnp.argmax(jnp.sum(new_nbrs.idx < scene.n_total, axis=(1, 2))))
-            one = search.allocate(states.position[worst], extra_capacity=8 * attempt)
-            nbrs = shard(_stack(one, n_b), mesh)
+            worst = int(np.argmax(rep["occupancy"]))
+            one = search.allocate(jnp.asarray(to_host(states.position)[worst]),
+                                  extra_capacity=8 * attempt)
+            nbrs = shard(_stack(one, n_pad), mesh)
             n_realloc += 1
         if first_s is None:
             first_s = _time.perf_counter() - t0
-        bad = np.asarray(rep["first_bad_step"])
+        bad = rep["first_bad_step"][:n_b]
         if (bad >= 0).any():
             b = int(np.argmax(bad >= 0))
             step_no = (k - 1) * scene.steps_per_frame + int(bad[b]) + 1
-            member = jax.tree.map(lambda x: x[b], new)
+            member = jax.tree.map(lambda x: x[b], to_host(new))
             raise Unstable(f"member {b}: " + describe_bad(
                 scene, particles, member, int(rep["first_bad"][b]), step_no, step_no * scene.dt))
         states, nbrs = new, new_nbrs
         if on_frame:
-            on_frame(k, states)
-        if progress:
+            on_frame(k, _rows(to_host(states), n_b))
+        if progress and rank0:
             el = _time.perf_counter() - t_start
             print(f"\rframe {k}/{scene.n_frames}  t = {k * scene.steps_per_frame * scene.dt:.3f} s"
                   f"  {n_b} members  {el:.0f} s elapsed", end="", file=stream, flush=True)
-    if progress:
+    if progress and rank0:
         print(file=stream)
     wall = _time.perf_counter() - t_start
-    return dict(members=n_b, devices=int(mesh.devices.size), wall_s=wall, first_chunk_s=first_s,
-                reallocations=n_realloc, final_states=states)
+    local = sorted({i for s in states.position.addressable_shards
+                    for i in range(*s.index[0].indices(n_pad)) if i < n_b})
+    return dict(members=n_b, devices=int(mesh.devices.size), processes=jax.process_count(),
+                local_members=local, wall_s=wall, first_chunk_s=first_s,
+                reallocations=n_realloc, final_states=_rows(to_host(states), n_b),
+                sharded_states=states)

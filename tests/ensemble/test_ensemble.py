@@ -58,12 +58,13 @@ SHARDED = textwrap.dedent("""
     two = ensemble.simulate_ensemble(scene, particles, params, progress=False)
     one = ensemble.simulate_ensemble(scene, particles, params, progress=False,
                                      mesh=jax.sharding.Mesh(np.array(jax.devices()[:1]), ("ensemble",)))
-    pos2, pos1 = two["final_states"].position, one["final_states"].position
+    on_devices = two["sharded_states"].position
     print(json.dumps(dict(
         devices=jax.device_count(), mesh=two["devices"],
-        device_set=len(pos2.sharding.device_set),
-        shard_rows=sorted(s.data.shape[0] for s in pos2.addressable_shards),
-        max_diff=float(np.max(np.abs(np.asarray(pos2) - np.asarray(pos1)))))))
+        device_set=len(on_devices.sharding.device_set),
+        shard_rows=sorted(s.data.shape[0] for s in on_devices.addressable_shards),
+        max_diff=float(np.max(np.abs(two["final_states"].position
+                                     - one["final_states"].position))))))
 """)
 
 
