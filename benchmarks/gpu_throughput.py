@@ -1,0 +1,137 @@
+"""GPU throughput table (float32): the forward dam-break step at N fluid particles from 1e4 to
+4e6 (the case's 1 m x 2 m column at dp = sqrt(2 m^2 / N), the 6 m x 3 m tank unchanged),
+value_and_grad at 1e5, and a 64-member lab-case ensemble. Run by benchmarks/gpu.sh.
+
+    python benchmarks/gpu_throughput.py [--cpu-small] [--n 1e4 1e5 ...] [--steps 100]
+
+--cpu-small: the same benchmark at N <= 2e4 and 8 members, so that it runs on a CPU.
+Forward: one compiled chunk (`rollout.make_chunk`, a lax.scan of --steps steps: no host sync
+inside it, checked below on its jaxpr), the median of 3 calls after the compiling one; the
+neighbour list must not overflow in it. value_and_grad: benchmarks/throughput.py's measure (the
+kinetic energy after the steps wrt alpha, checkpointed). Ensemble: `simulate_ensemble` (one
+host check per output frame), timed after its first, compiling, frame. Prints JSON lines, then
+the Markdown table; asserts nothing but the absence of host syncs.
+"""
+import argparse
+import math
+
+import jax
+import jax.extend  # noqa: F401
+import numpy as np
+from _common import emit, print_rows, time_call
+
+COLUMN_AREA = 2.0  # m^2, the dam_break case's water column
+HOST_SYNC = ("callback", "outfeed", "infeed")  # primitives that would stop the device
+
+
+def dp_for(n: float) -> float:
+    """Particle spacing giving ~n fluid particles in the dam-break column, m."""
+    return math.sqrt(COLUMN_AREA / n)
+
+
+def host_syncs(fn, *args) -> list[str]:
+    """Host-syncing primitives (callbacks, in/outfeed) anywhere in the jaxpr of fn(*args),
+    inner jaxprs (scan, cond, jit) included; empty: none."""
+    found = []
+
+    def walk(jaxpr):
+        for eqn in jaxpr.eqns:
+            if any(p in eqn.primitive.name for p in HOST_SYNC):
+                found.append(eqn.primitive.name)
+            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+                walk(sub)
+
+    walk(jax.make_jaxpr(fn)(*args).jaxpr)
+    return found
+
+
+def forward(n: float, steps: int) -> dict:
+    from sphjax import case, rollout
+    from sphjax.neighbors import overflowed
+    from sphjax.step import make_step, neighbor_search
+
+    scene, particles, params = case.build(case.load("dam_break", [f"dp={dp_for(n)!r}"]))
+    step = make_step(scene, particles)
+    state = rollout.initial_state(scene, particles)
+    nbrs = neighbor_search(scene).allocate(state.position)
+    chunk = rollout.make_chunk(step, steps)
+    syncs = host_syncs(chunk, state, params, nbrs)
+    if syncs:
+        raise SystemExit(f"the forward chunk syncs to the host: {syncs}")
+    first, t = time_call(chunk, state, params, nbrs)
+    _, new_nbrs, rep = chunk(state, params, nbrs)
+    mem = chunk.lower(state, params, nbrs).compile().memory_analysis()
+    return dict(case="dam_break", mode="forward", n_fluid=scene.n_fluid, members=1,
+                steps=steps, dp=scene.dp, step_ms=1e3 * t / steps, compile_s=first - t,
+                particle_steps_per_s=scene.n_fluid * steps / t,
+                temp_MB=mem.temp_size_in_bytes / 2**20 if mem else None,
+                overflow=overflowed(new_nbrs), unstable=int(rep["first_bad_step"]) >= 0)
+
+
+def value_and_grad(n: float, steps: int) -> dict:
+    from throughput import measure
+
+    r = measure(dp_for(n), steps, "float32", True)
+    return dict(case="dam_break", mode="value_and_grad", n_fluid=r["n_fluid"], members=1,
+                steps=steps, dp=r["dp"], step_ms=1e3 * r["n_fluid"] / r["particle_steps_per_s"],
+                compile_s=r["compile_s"], particle_steps_per_s=r["particle_steps_per_s"],
+                temp_MB=r["temp_MB"])
+
+
+def lab_ensemble(members: int, dp: float, frames: int) -> dict:
+    from sphjax import case, ensemble
+
+    t_end = frames * case.load("lab_gate", [f"dp={dp}"])["output_interval"]
+    speeds = list(np.linspace(0.3, 1.2, members))
+    cfgs, _, _ = ensemble.members("lab_gate", [f"dp={dp}", f"t_end={t_end!r}"],
+                                  [("gate.speed", speeds)])
+    scene, particles, params = ensemble.batch(cfgs)
+    out = ensemble.simulate_ensemble(scene, particles, params, progress=False)
+    timed_steps = (scene.n_frames - 1) * scene.steps_per_frame
+    t = out["wall_s"] - out["first_chunk_s"]
+    return dict(case="lab_gate", mode="ensemble", n_fluid=scene.n_fluid, members=members,
+                steps=timed_steps, dp=dp, step_ms=1e3 * t / timed_steps,
+                compile_s=out["first_chunk_s"] - t / (scene.n_frames - 1),
+                particle_steps_per_s=members * scene.n_fluid * timed_steps / t, temp_MB=None,
+                devices=out["devices"])
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cpu-small", action="store_true", help="N <= 2e4, 8 members (a CPU)")
+    ap.add_argument("--n", type=float, nargs="+", help="forward N (fluid particles)")
+    ap.add_argument("--steps", type=int, help="steps per timed chunk")
+    ap.add_argument("--grad-n", type=float)
+    ap.add_argument("--members", type=int)
+    ap.add_argument("--lab-dp", type=float)
+    a = ap.parse_args()
+    small = dict(n=[5e3, 1e4, 2e4], steps=20, grad_n=5e3, members=8, lab_dp=0.02)
+    full = dict(n=[1e4, 1e5, 1e6, 2e6, 4e6], steps=100, grad_n=1e5, members=64, lab_dp=0.007)
+    cfg = {k: v if getattr(a, k) is None else getattr(a, k)
+           for k, v in (small if a.cpu_small else full).items()}
+    dev = jax.devices()[0]
+    print(f"devices: {jax.devices()}  ({dev.platform}, {dev.device_kind}), jax {jax.__version__}")
+    rows = []
+    for n in cfg["n"]:
+        rows.append(forward(n, cfg["steps"]))
+        emit(rows[-1])
+    rows.append(value_and_grad(cfg["grad_n"], cfg["steps"]))
+    emit(rows[-1])
+    rows.append(lab_ensemble(cfg["members"], cfg["lab_dp"], frames=3))
+    emit(rows[-1])
+    print(f"\n{dev.device_kind} ({dev.platform}), float32; no host sync inside a forward chunk "
+          f"(checked on its jaxpr)")
+    note = lambda r: ("OVERFLOW " if r.get("overflow") else "") + ("UNSTABLE" if r.get("unstable") else "")
+    print_rows(rows, [("case", lambda r: r["case"]), ("mode", lambda r: r["mode"]),
+                      ("fluid particles", lambda r: f"{r['n_fluid']:,}"),
+                      ("members", lambda r: str(r["members"])), ("dp (m)", lambda r: f"{r['dp']:.3g}"),
+                      ("steps timed", lambda r: str(r["steps"])),
+                      ("ms / step", lambda r: f"{r['step_ms']:.3g}"),
+                      ("fluid particle-steps/s", lambda r: f"{r['particle_steps_per_s']:.3g}"),
+                      ("compile (s)", lambda r: f"{r['compile_s']:.1f}"),
+                      ("temp memory (MB)", lambda r: "-" if r["temp_MB"] is None else f"{r['temp_MB']:.0f}"),
+                      ("note", note)])
+
+
+if __name__ == "__main__":
+    main()
