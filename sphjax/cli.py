@@ -141,7 +141,8 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
         if writer:
             writer.close(status=str(e))
         raise
-    summary.pop("final_states"), summary.pop("sharded_states")
+    for key in ("final_states", "sharded_states"):
+        summary.pop(key)
     local = summary.pop("local_members")
     if rank > 0:
         print(f"process {rank} of {jax.process_count()}: members {local} done in "
