@@ -27,11 +27,15 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    from calibrate.fit import FitError  # imports JAX: only once the command line is known good
-
     try:
         return args.func(args)
-    except (CaseError, FitError) as e:
+    except Exception as e:
+        # imported only now: it imports jax_md, which starts JAX's backend, and
+        # `sphjax ensemble --coordinator ...` must call jax.distributed.initialize before that
+        from calibrate.fit import FitError
+
+        if not isinstance(e, (CaseError, FitError)):
+            raise
         print(f"error: {e}", file=sys.stderr)
         return 2
 

@@ -9,7 +9,7 @@ import pytest
 from calibrate import observations
 from sphjax import case
 from sphjax.case import CaseError
-from sphjax.cli import main
+from sphjax_cli import main
 
 CSV = """quantity,t,x,value
 probe:H1,0.10,,0.29

@@ -3,7 +3,7 @@ import h5py
 import numpy as np
 
 from sphjax import case
-from sphjax.cli import main
+from sphjax_cli import main
 
 
 def test_lobovsky_case_validates_without_warnings():
