@@ -48,9 +48,11 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
             first_bad_step=jnp.where(newly, k, rep["first_bad_step"]),
             first_bad=jnp.where(newly, diag["first_bad"], rep["first_bad"]),
         )
-        if "excluded" in rep:
-            now = diag["newly_excluded"]
-            seen = dict(time=jnp.broadcast_to(st.time, now.shape), **diag["excluded_where"])
+        if "excluded" in rep:  # (Nf,) from the step, padded to the N rows of the report
+            pad = lambda a: jnp.pad(a, (0, rep["excluded"]["time"].shape[0] - a.shape[0]))
+            now = pad(diag["newly_excluded"])
+            seen = dict(time=jnp.broadcast_to(st.time, now.shape),
+                        **{key: pad(a) for key, a in diag["excluded_where"].items()})
             new_rep["excluded"] = {key: jnp.where(now, seen[key], a)
                                    for key, a in rep["excluded"].items()}
         out = observe(st) if observe is not None else None
@@ -60,8 +62,8 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
     rep0 = dict(min_dt_bound=jnp.asarray(jnp.inf, dtype),
                 first_bad_step=jnp.asarray(-1, jnp.int32), first_bad=jnp.asarray(0, jnp.int32))
     if state.active is not None:
-        nf = int(step.n_fluid) if hasattr(step, "n_fluid") else state.active.shape[0]
-        rep0["excluded"] = {key: jnp.full((nf,), jnp.inf if key == "time" else jnp.nan, dtype)
+        n = state.active.shape[0]
+        rep0["excluded"] = {key: jnp.full((n,), jnp.inf if key == "time" else jnp.nan, dtype)
                             for key in ("time", "x", "y", "speed", "rho_ratio")}
     return jax.lax.scan(body, (state, nbrs, rep0), jnp.arange(n_steps, dtype=jnp.int32))
 

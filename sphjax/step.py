@@ -201,7 +201,6 @@ def make_step(scene, particles, *, axis_name=None):
         return state.replace(rates=k)
 
     step.prime = prime
-    step.n_fluid = nf
     return step
 
 
