@@ -44,10 +44,12 @@ from peer_jaxsph import ensure_jaxsph, front_jaxsph, run_jaxsph
 from peer_pysph import ensure_pysph, front_pysph, run_pysph
 
 
-def run_sphjax(t_end, dx, out, output_interval):
+def run_sphjax(t_end, dx, out, output_interval, *extra):
     shutil.rmtree(out, ignore_errors=True)
     cmd = [str(SPHJAX), "run", "dam_break", "--set", f"dp={dx}", "--set", f"t_end={t_end}",
            "--set", f"output_interval={output_interval}", "--out", str(out), "--quiet"]
+    for item in extra:
+        cmd += ["--set", item]
     rc, txt, wall = sh(cmd, cwd=ROOT)
     if rc:
         return dict(error=f"sphjax rc={rc}: " + txt.strip()[-300:])
@@ -77,7 +79,10 @@ def main():
     ap.add_argument("--front-budget", type=float, default=300.0,
                     help="max predicted seconds for one code's t = 0.79 s front run")
     ap.add_argument("--no-front", action="store_true")
+    ap.add_argument("--codes", default="sphjax,sphjax-verlet,JAX-SPH,PySPH",
+                    help="comma-separated subset of the codes to run")
     a = ap.parse_args()
+    wanted = a.codes.split(",")
     PEERS.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     log(step="start", host_cores=os.cpu_count(), loadavg=load(), uptime=sh(["uptime"])[1].strip(),
@@ -86,7 +91,7 @@ def main():
     versions = {"sphjax": sh([str(SPHJAX.with_name("python")), "-c",
                               "import sphjax, jax; print(sphjax.__version__, 'jax', jax.__version__)"])[1].strip()}
     errors = {}
-    e = ensure_jaxsph()
+    e = ensure_jaxsph() if "JAX-SPH" in wanted else "not asked for (--codes)"
     if e:
         errors["JAX-SPH"] = e
         log(step="jaxsph_unavailable", error=e)
@@ -95,7 +100,7 @@ def main():
             if (JAXSPH_GIT / "HEAD").exists() else "?"
         versions["JAX-SPH"] = sh([str(JAXSPH_VENV / "bin/python"), "-c",
                                   "import importlib.metadata as m, jax; print(m.version('jax-sph'), 'jax', jax.__version__)"])[1].strip() + f" (git {commit})"
-    e = ensure_pysph()
+    e = ensure_pysph() if "PySPH" in wanted else "not asked for (--codes)"
     if e:
         errors["PySPH"] = e
         log(step="pysph_unavailable", error=e)
@@ -105,9 +110,11 @@ def main():
     log(step="versions", **versions)
 
     runners = {"sphjax": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_run", min(0.05, a.t_end / 2)),
+               "sphjax-verlet": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_verlet_run",
+                                                   min(0.05, a.t_end / 2), 'integrator="verlet"'),
                "JAX-SPH": lambda: run_jaxsph(a.t_end, a.dx),
                "PySPH": lambda: run_pysph(a.t_end, a.dx)}
-    codes = [c for c in runners if c not in errors]
+    codes = [c for c in runners if c not in errors and c in wanted]
     results = {c: [] for c in codes}
     loads = []
     for rep in range(a.repeats):
@@ -148,9 +155,10 @@ def main():
             log(step="front_plan", code=c, predicted_loop_s_to_0p79=round(pred, 1), t_end=t_run)
             t0 = time.perf_counter()
             try:
-                if c == "sphjax":
-                    out = PEERS / "sphjax_front"
-                    r = run_sphjax(t_run, a.dx, out, 0.02)
+                if c.startswith("sphjax"):
+                    out = PEERS / f"{c}_front"
+                    extra = ['integrator="verlet"'] if c == "sphjax-verlet" else []
+                    r = run_sphjax(t_run, a.dx, out, 0.02, *extra)
                     if "error" in r:
                         raise RuntimeError(r["error"])
                     t, x, a0 = front_sphjax(out)

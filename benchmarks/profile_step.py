@@ -57,8 +57,9 @@ def main():
     ap.add_argument("--case", default="dam_break")
     ap.add_argument("--dp", type=float, default=0.02)
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--set", action="append", default=[], help="case overrides, KEY=VALUE")
     a = ap.parse_args()
-    scene, particles, params = case.build(case.load(a.case, [f"dp={a.dp}"]))
+    scene, particles, params = case.build(case.load(a.case, [f"dp={a.dp}", *a.set]))
     nf, S = scene.n_fluid, a.steps
     state = rollout.initial_state(scene, particles)
     search = neighbor_search(scene)
@@ -92,8 +93,9 @@ def main():
         "pairs + EOS + continuity + pressure + repulsion + gravity")
 
     rest = state.position[nf:]
-    geom = lambda c: c + 1e-12 * jnp.sum(pairs.build(jnp.concatenate([c, rest]), state.velocity,
-                                                     nbrs.idx, n_fluid=nf, h=scene.h).gradw, 1)
+    def geom(c):
+        pr = pairs.build(jnp.concatenate([c, rest]), state.velocity, nbrs.idx, n_fluid=nf, h=scene.h)
+        return c + 1e-12 * jnp.stack([jnp.sum(pr.f * pr.rx, 1), jnp.sum(pr.f * pr.ry, 1)], -1)
     f = jax.jit(lambda p: jax.lax.scan(lambda c, k: (geom(c), None), p, jnp.arange(S))[0])
     add("pair geometry alone", time_call(f, state.position[:nf])[1])
 

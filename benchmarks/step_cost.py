@@ -12,10 +12,17 @@ from _common import emit, print_rows, time_call
 from sphjax import case, rollout
 from sphjax.step import make_step, neighbor_search
 
+VERLET = 'integrator="verlet"'
 SETUPS = [
     ("dam break, single phase", "dam_break", ["dp=0.02"]),
+    ("dam break, velocity Verlet", "dam_break", ["dp=0.02", VERLET]),
+    ("dam break, Verlet + Fourtakas diffusion", "dam_break",
+     ["dp=0.02", VERLET, 'physics.density_diffusion="fourtakas"']),
     ("lab case, two phase + gate", "lab_gate", ["dp=0.007"]),
+    ("lab case, velocity Verlet", "lab_gate", ["dp=0.007", VERLET]),
     ("lab case, HBP law, beta = 1", "lab_gate", ["dp=0.007", 'sediment.law="hbp"', "beta=1.0"]),
+    ("Birnbaum (calibration size), predictor-corrector", "birnbaum", ["dp=0.0084"]),
+    ("Birnbaum (calibration size), velocity Verlet", "birnbaum", ["dp=0.0084", VERLET]),
 ]
 
 
@@ -34,13 +41,14 @@ def main():
         _, t = time_call(run, state, params, nbrs)
         row = dict(setup=label, n_fluid=scene.n_fluid, capacity=int(nbrs.idx.shape[1]),
                    us_per_particle_step=1e6 * t / (a.steps * scene.n_fluid),
-                   particle_steps_per_s=a.steps * scene.n_fluid / t)
+                   particle_steps_per_s=a.steps * scene.n_fluid / t, steps_per_s=a.steps / t)
         rows.append(row)
         emit(row)
     print_rows(rows, [("setup", lambda r: r["setup"]), ("fluid particles", lambda r: str(r["n_fluid"])),
                       ("neighbour capacity", lambda r: str(r["capacity"])),
                       ("us per particle-step", lambda r: f"{r['us_per_particle_step']:.2f}"),
-                      ("particle-steps/s", lambda r: f"{r['particle_steps_per_s']:.3g}")])
+                      ("particle-steps/s", lambda r: f"{r['particle_steps_per_s']:.3g}"),
+                      ("steps/s", lambda r: f"{r['steps_per_s']:,.0f}")])
 
 if __name__ == "__main__":
     main()

@@ -142,8 +142,9 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     chunk = make_chunk(step, scene.steps_per_frame, probes)
     state = initial_state(scene, particles)
     nbrs = allocate(search, state) if nbrs is None else nbrs
-    if getattr(step, "prime", None) is not None:  # one-evaluation schemes: rates at t = 0
-        state = jax.jit(step.prime)(state, params, nbrs)
+    prime = getattr(step, "prime", None)  # one-evaluation schemes: the rates at t = 0
+    prime = jax.jit(prime) if prime is not None else (lambda s, p, nb: s)
+    state0, state = state, prime(state, params, nbrs)
     if on_probes:
         on_probes(np.zeros(1), jax.tree.map(lambda a: np.asarray(a)[None], probes(state, params)))
     if on_frame:
@@ -165,6 +166,8 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
                 raise RuntimeError(f"neighbour list still overflows after {MAX_REALLOCATIONS} "
                                    f"reallocations (capacity {new_nbrs.idx.shape[1]})")
             nbrs = allocate(search, state, nbrs, attempt=attempt)
+            if k == 1:  # the first chunk's rates at t = 0 came from the overflowed list too
+                state = prime(state0, params, nbrs)
             n_realloc += 1
             if progress:
                 print(f"\nneighbour list overflow at frame {k}: reallocated with capacity "

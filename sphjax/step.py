@@ -196,6 +196,7 @@ def make_step(scene, particles, *, axis_name=None):
         carry it); unchanged for the predictor-corrector."""
         if scene.integrator != "verlet" or state.rates is not None:
             return state
+        nbrs = search.update(state.position, nbrs)  # the list of these positions
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
         k, _ = rates(y, state.time, params, nbrs.idx)
         return state.replace(rates=k)
