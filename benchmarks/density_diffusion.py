@@ -8,7 +8,8 @@ run.h5 and summary.json.
                                            [--out runs/density_diffusion]
 
 Figures per case (rho0 = 1000 kg/m^3, g = 9.81 m/s^2):
-- still_tank (shipped dp 0.02, t_end 2 s, water depth H = 0.5 m): pressure noise = std over the
+- still_tank (shipped dp 0.02, t_end 2 s, water depth H = 0.5 m; frames every 0.01 s, so that
+  the column's acoustic period 4 H / c0 = 62 ms is sampled, not aliased): pressure noise = std over the
   frames of the last 0.5 s and over the fluid particles of p - rho0 g (H - y), Pa, all particles
   and without the top two rows (y > H - 2 dp); the floor row (y < dp) and the two wall columns
   (x < dp, x > L - dp): mean p / mean rho0 g (H - y) - 1 over the same frames (the error of the
@@ -52,13 +53,15 @@ LAB_STATIONS, LAB_WIDTH = (0.05, 0.14), 0.04
 def sphjax_run(case_name, sets, out: Path, reuse: bool) -> dict:
     """`sphjax run case --set ... --out out --quiet`; returns summary.json (or {}), the status,
     the command's wall time and the run file. A finished run in `out` is read when `reuse`."""
-    done = out / "done.json"
-    if reuse and done.exists():
-        return json.loads(done.read_text())
-    if out.exists():
-        shutil.rmtree(out)
     exe = shutil.which("sphjax") or "sphjax"
     cmd = [exe, "run", case_name, *sum((["--set", s] for s in sets), []), "--out", str(out), "--quiet"]
+    done = out / "done.json"
+    if reuse and done.exists():
+        rec = json.loads(done.read_text())
+        if rec["command"] == " ".join(["sphjax", *cmd[1:]]):
+            return rec
+    if out.exists():
+        shutil.rmtree(out)
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -106,18 +109,26 @@ def interface_drift_mm(run) -> float:
     return float(1e3 * np.max(np.abs(top - top[0])))
 
 
-def probe_figures(run, name="P1", *, height=0.3, window=0.02, t_from=0.8, t_to=1.5) -> dict:
-    """Peak of a pressure probe and its noise (std of probe - centred `window` s running mean over
-    [t_from, t_to]), both in rho g H."""
+def running_mean(s, n: int):
+    """Centred running mean over n samples (the ends, within n/2 of either end, are biased)."""
+    return np.convolve(s, np.ones(n) / n, mode="same")
+
+
+def probe_figures(run, name="P1", *, height=0.3, window=0.02, t_from=0.8, t_to=1.5,
+                  sensor_window=0.001) -> dict:
+    """Peak of a pressure probe (the largest single sample, and the largest `sensor_window` s
+    running mean, a sensor's response time), and its noise (std of probe - centred `window` s
+    running mean over [t_from, t_to]), all in rho g H."""
     pr = run["probes"]
     t, s = pr["time"], pr["series"][name] / (RHO0 * G * height)
     dt = float(np.median(np.diff(t)))
     n = max(1, int(round(window / dt)))
-    mean = np.convolve(s, np.ones(n) / n, mode="same")
-    inner = (t >= t_from) & (t <= t_to) & (np.arange(len(t)) >= n // 2) & (np.arange(len(t)) < len(t) - n // 2)
+    idx = np.arange(len(t))
+    inner = (t >= t_from) & (t <= t_to) & (idx >= n // 2) & (idx < len(t) - n // 2)
+    noise = np.std((s - running_mean(s, n))[inner]) if inner.any() else float("nan")
     return dict(P1_peak_rhogH=float(np.max(s)), P1_peak_t=float(t[np.argmax(s)]),
-                P1_noise_rhogH=float(np.std((s - mean)[inner])) if inner.any() else float("nan"),
-                t_last=float(t[-1]))
+                P1_peak_1ms_rhogH=float(np.max(running_mean(s, max(1, int(round(sensor_window / dt)))))),
+                P1_noise_rhogH=float(noise), t_last=float(t[-1]))
 
 
 def lab_heights(run) -> tuple[np.ndarray, np.ndarray]:
@@ -166,7 +177,7 @@ def main():
 
     if "still" in a.parts:
         for diff, integ in combos(a.integrators):
-            row, run = go("still_tank", 0.02, diff, integ, ["t_end=2.0"], "still")
+            row, run = go("still_tank", 0.02, diff, integ, ["t_end=2.0", "output_interval=0.01"], "still")
             if run is not None and len(run["time"]) > 1:
                 row.update(still_tank_figures(run, depth=0.5, length=0.5, dp=0.02))
                 add(row, f"p noise {row['p_noise_Pa']:.0f} Pa ({row['p_noise_below_top2_Pa']:.0f} without "
@@ -203,7 +214,7 @@ def main():
             if run is not None and len(run["time"]) > 1:
                 t, h = lab_heights(run)
                 n = min(len(t), len(t_ref))
-                assert np.allclose(t[:n], t_ref[:n], atol=1e-6), "frames at different times"
+                assert np.allclose(t[:n], t_ref[:n], atol=1e-4), "frames at different times"  # float32 clocks
                 for i, x in enumerate(LAB_STATIONS):
                     row[f"error_x{x}"] = float(observe.relative_rms(h_ref[1:n, i], h[1:n, i]))
                 add(row, f"sediment height vs dp 0.01 ref: x = 0.05 m {100 * row['error_x0.05']:.1f} %, "
@@ -217,7 +228,8 @@ def main():
         row, run = go("dam_break_lobovsky", dp, diff, integ, ["t_end=1.5"], tag)
         if run is not None and "probes" in run and len(run["probes"]["time"]) > 1:
             row.update(probe_figures(run))
-            add(row, f"P1 peak {row['P1_peak_rhogH']:.2f} rho g H at {row['P1_peak_t']:.3f} s, "
+            add(row, f"P1 peak {row['P1_peak_rhogH']:.2f} rho g H at {row['P1_peak_t']:.3f} s "
+                     f"(1 ms mean: {row['P1_peak_1ms_rhogH']:.2f}), "
                      f"noise {row['P1_noise_rhogH']:.3f} rho g H")
         else:
             add(row, "")
@@ -227,7 +239,9 @@ def main():
 
     print_rows(rows, [("case", lambda r: r["case"]), ("dp (m)", lambda r: str(r["dp"])),
                       ("diffusion", lambda r: r["diffusion"]), ("integrator", lambda r: r["integrator"]),
-                      ("status", lambda r: r["status"]), ("excluded", lambda r: str(r["excluded"])),
+                      ("status", lambda r: r["status"].split("):")[0] + ")" if "):" in r["status"]
+                       else r["status"]),
+                      ("excluded", lambda r: "-" if r["excluded"] is None else str(r["excluded"])),
                       ("worst dt ratio", num("worst_dt_ratio", ".3f")), ("results", lambda r: r["results"]),
                       ("wall (s)", num("command_wall_s", ".0f")),
                       ("particle-steps/s", num("particle_steps_per_s", ".3g"))])
