@@ -108,7 +108,8 @@ class ForwardModel:
                                                   self.scene.steps_per_frame, checkpoint=True)
             return (st, nb), (self.observables(st, params), rep["first_bad_step"] >= 0)
 
-        (st, nb), (series, bad) = jax.lax.scan(frame, (self.state0, self.nbrs0),
+        state0 = self.step.prime(self.state0, params, self.nbrs0)  # Verlet: the rates at t = 0
+        (st, nb), (series, bad) = jax.lax.scan(frame, (state0, self.nbrs0),
                                                jnp.arange(self.n_frames))
         series = jnp.concatenate([self.observables(self.state0, params)[None], series])  # (F+1, C)
         col = jnp.asarray(self.column)

@@ -153,10 +153,14 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
                    occupancy=jnp.sum(nbrs.idx < scene.n_total, axis=(1, 2)))
         return states, nbrs, rep
 
-    state0 = initial_state(scene, particles)
+    # Members do not exclude stray particles: a bad particle in any member stops the batch
+    # (single runs exclude, rollout.simulate).
+    state0 = initial_state(scene, particles).replace(active=None)
     states = shard(_stack(state0, n_pad), mesh)
     params = shard(_pad(params, n_pad), mesh)
     nbrs = shard(_stack(search.allocate(state0.position), n_pad), mesh)
+    prime = jax.jit(jax.vmap(step.prime))  # one-evaluation schemes: each member's rates at t = 0
+    states0, states = states, prime(states, params, nbrs)
     if on_frame:
         on_frame(0, _rows(to_host(states), n_b))
     t_start, first_s, n_realloc = _time.perf_counter(), None, 0
@@ -173,6 +177,8 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
             one = search.allocate(jnp.asarray(to_host(states.position)[worst]),
                                   extra_capacity=8 * attempt)
             nbrs = shard(_stack(one, n_pad), mesh)
+            if k == 1:
+                states = prime(states0, params, nbrs)
             n_realloc += 1
         if first_s is None:
             first_s = _time.perf_counter() - t0
