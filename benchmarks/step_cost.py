@@ -12,17 +12,18 @@ from _common import emit, print_rows, time_call
 from sphjax import case, rollout
 from sphjax.step import make_step, neighbor_search
 
-VERLET = 'integrator="verlet"'
-SETUPS = [
-    ("dam break, single phase", "dam_break", ["dp=0.02"]),
-    ("dam break, velocity Verlet", "dam_break", ["dp=0.02", VERLET]),
-    ("dam break, Verlet + Fourtakas diffusion", "dam_break",
-     ["dp=0.02", VERLET, 'physics.density_diffusion="fourtakas"']),
-    ("lab case, two phase + gate", "lab_gate", ["dp=0.007"]),
-    ("lab case, velocity Verlet", "lab_gate", ["dp=0.007", VERLET]),
-    ("lab case, HBP law, beta = 1", "lab_gate", ["dp=0.007", 'sediment.law="hbp"', "beta=1.0"]),
-    ("Birnbaum (calibration size), predictor-corrector", "birnbaum", ["dp=0.0084"]),
-    ("Birnbaum (calibration size), velocity Verlet", "birnbaum", ["dp=0.0084", VERLET]),
+PC, VERLET = 'integrator="predictor_corrector"', 'integrator="verlet"'
+NONE, FOURTAKAS = 'physics.density_diffusion="none"', 'physics.density_diffusion="fourtakas"'
+SETUPS = [  # every setting spelled out: the shipped cases' defaults may change
+    ("dam break, paper's predictor-corrector", "dam_break", ["dp=0.02", PC, NONE]),
+    ("dam break, velocity Verlet", "dam_break", ["dp=0.02", VERLET, NONE]),
+    ("dam break, Verlet + Fourtakas diffusion (shipped)", "dam_break", ["dp=0.02", VERLET, FOURTAKAS]),
+    ("lab case dp 0.007, predictor-corrector", "lab_gate", ["dp=0.007", PC, NONE]),
+    ("lab case dp 0.007, Verlet + Fourtakas (shipped)", "lab_gate", ["dp=0.007", VERLET, FOURTAKAS]),
+    ("lab case, HBP law, beta = 1, predictor-corrector", "lab_gate",
+     ["dp=0.007", 'sediment.law="hbp"', "beta=1.0", PC, NONE]),
+    ("Birnbaum dp 0.0084 (calibration size), predictor-corrector", "birnbaum", ["dp=0.0084", PC, NONE]),
+    ("Birnbaum dp 0.0084, velocity Verlet", "birnbaum", ["dp=0.0084", VERLET, NONE]),
 ]
 
 
