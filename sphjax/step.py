@@ -153,6 +153,8 @@ def make_step(scene, particles, *, axis_name=None):
     park = parking_positions(scene)
 
     def step(state: State, params, nbrs):
+        if scene.integrator == "verlet" and state.rates is None:
+            state = prime(state, params, nbrs)  # a lone call; rollouts prime once, before scan
         nbrs = search.update(state.position, nbrs, axis_name)
         active = state.active
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])

@@ -18,7 +18,8 @@ def test_lobovsky_two_frames_write_probes(tmp_path, capsys):
     """Two frames at dp 0.05, probes every 2nd step: the datasets are documented, H1 (in the
     column) reads about H = 0.3 m at the start and the gauges beyond the front read 0."""
     assert main(["run", "dam_break_lobovsky", "--out", str(tmp_path), "--quiet", "--set", "dp=0.05",
-                 "--set", "t_end=0.04", "--set", "probe_interval=0.00125"]) == 0
+                 "--set", "t_end=0.04", "--set", "probe_interval=0.00125",
+                 "--set", "dt_margin=1.0"]) == 0
     with h5py.File(tmp_path / "run.h5") as f:
         g = f["probes"]
         dt = f.attrs["dt"]

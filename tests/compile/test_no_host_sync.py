@@ -24,5 +24,6 @@ def test_forward_chunk_has_no_host_sync():
         jax.debug.callback(print, s.time)  # a host sync inside the scan: must be found
         return step(s, p, nb)
 
+    printing.prime = step.prime  # the wrapped step's one-evaluation scheme primes as it does
     found = host_syncs(rollout.make_chunk(printing, 3), state, params, nbrs)
     assert found and all("callback" in name for name in found)

@@ -50,7 +50,7 @@ def test_switching_a_term_off_removes_it():
 
 
 def test_density_diffusion_is_traced_only_when_asked():
-    assert _jaxpr("dam_break")["scope:density_diffusion"] == 0
+    assert _jaxpr("dam_break", 'physics.density_diffusion="none"')["scope:density_diffusion"] == 0
     for form in ("molteni", "fourtakas"):
         on = _jaxpr("dam_break", f'physics.density_diffusion="{form}"')
         assert on["scope:density_diffusion"] > 0
