@@ -44,6 +44,10 @@ from peer_jaxsph import ensure_jaxsph, front_jaxsph, run_jaxsph
 from peer_pysph import ensure_pysph, front_pysph, run_pysph
 
 
+SPHJAX_MODES = {"sphjax": ['integrator="predictor_corrector"', 'physics.density_diffusion="none"'],
+                "sphjax-verlet": ['integrator="verlet"', 'physics.density_diffusion="none"']}
+
+
 def run_sphjax(t_end, dx, out, output_interval, *extra):
     shutil.rmtree(out, ignore_errors=True)
     cmd = [str(SPHJAX), "run", "dam_break", "--set", f"dp={dx}", "--set", f"t_end={t_end}",
@@ -109,9 +113,12 @@ def main():
                                 "import pysph; print(pysph.__version__)"])[1].strip()
     log(step="versions", **versions)
 
-    runners = {"sphjax": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_run", min(0.05, a.t_end / 2)),
+    # sphjax: the paper's predictor-corrector without density diffusion (the shipped dam_break
+    # uses Verlet + Fourtakas); sphjax-verlet: the same physics with the one-evaluation step
+    runners = {"sphjax": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_run", min(0.05, a.t_end / 2),
+                                            *SPHJAX_MODES["sphjax"]),
                "sphjax-verlet": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_verlet_run",
-                                                   min(0.05, a.t_end / 2), 'integrator="verlet"'),
+                                                   min(0.05, a.t_end / 2), *SPHJAX_MODES["sphjax-verlet"]),
                "JAX-SPH": lambda: run_jaxsph(a.t_end, a.dx),
                "PySPH": lambda: run_pysph(a.t_end, a.dx)}
     codes = [c for c in runners if c not in errors and c in wanted]
@@ -157,8 +164,7 @@ def main():
             try:
                 if c.startswith("sphjax"):
                     out = PEERS / f"{c}_front"
-                    extra = ['integrator="verlet"'] if c == "sphjax-verlet" else []
-                    r = run_sphjax(t_run, a.dx, out, 0.02, *extra)
+                    r = run_sphjax(t_run, a.dx, out, 0.02, *SPHJAX_MODES[c])
                     if "error" in r:
                         raise RuntimeError(r["error"])
                     t, x, a0 = front_sphjax(out)
