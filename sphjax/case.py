@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import integrate
-from .physics import eos
+from .physics import density_diffusion, eos
 from .scene import Particles, Scene
 from .state import Params, Phase
 
@@ -42,7 +42,7 @@ SCHEMA = {
     "gravity": ("float", 9.81, NONNEG),
     "cfl": ("float", 0.25, POS),
     "dt_margin": ("float", 1.0, (0.01, 1.0)),  # dt = dt_margin x the eq. 19-21 bound at t = 0
-    "integrator": ("str", "predictor_corrector", ("predictor_corrector", "verlet")),
+    "integrator": ("str", "predictor_corrector", integrate.SCHEMES),
     "stop_after_excluded": ("float", 0.01, (0.0, 1.0)),
     "precision": ("str", "float32", ("float32", "float64")),
     "tank.length": ("float", None, POS),
@@ -54,7 +54,7 @@ SCHEMA = {
     "physics.artificial_viscosity": ("bool", True, None),
     "physics.laminar_viscosity": ("bool", True, None),
     "physics.xsph": ("bool", True, None),
-    "physics.density_diffusion": ("str", "none", ("none", "molteni", "fourtakas")),
+    "physics.density_diffusion": ("str", "none", density_diffusion.FORMS),
     "physics.delta": ("float", 0.1, NONNEG),
     "wall.A": ("float", 0.0, NONNEG),  # 0: Monaghan & Kos scaling 0.01 c0^2 / h
     "wall.mirror_pressure": ("bool", True, None),
@@ -179,16 +179,22 @@ def _check_rheology(cfg):
               f"{1000 * mu_b:g} Pa s", file=sys.stderr)
 
 
-def _validate_block(i, b):
-    if not isinstance(b, dict):
-        raise CaseError(f"blocks.{i} = {b!r}: expected a table")
+def _check_table(prefix, table, schema) -> dict:
+    """One [[blocks]] / [[probes]] table: every key known to `schema` and of its kind."""
+    if not isinstance(table, dict):
+        raise CaseError(f"{prefix} = {table!r}: expected a table")
     out = {}
-    for key, value in b.items():
-        if key not in BLOCK_SCHEMA:
-            raise CaseError(f"blocks.{i}.{key} = {value!r}: unknown key"
-                            f"{_suggest(key, BLOCK_SCHEMA)}; allowed: {', '.join(BLOCK_SCHEMA)}")
-        kind, _, allowed = BLOCK_SCHEMA[key]
-        out[key] = _check(f"blocks.{i}.{key}", value, kind, allowed)
+    for key, value in table.items():
+        if key not in schema:
+            raise CaseError(f"{prefix}.{key} = {value!r}: unknown key"
+                            f"{_suggest(key, schema)}; allowed: {', '.join(schema)}")
+        kind, _, allowed = schema[key]
+        out[key] = _check(f"{prefix}.{key}", value, kind, allowed)
+    return out
+
+
+def _validate_block(i, b):
+    out = _check_table(f"blocks.{i}", b, BLOCK_SCHEMA)
     for key, (_, default, allowed) in BLOCK_SCHEMA.items():
         if key not in out:
             if default is None:
@@ -222,15 +228,7 @@ def _validate_probes(probes, cfg) -> list[dict]:
 
 
 def _validate_probe(i, p, cfg) -> dict:
-    if not isinstance(p, dict):
-        raise CaseError(f"probes.{i} = {p!r}: expected a table")
-    out = {}
-    for key, value in p.items():
-        if key not in PROBE_SCHEMA:
-            raise CaseError(f"probes.{i}.{key} = {value!r}: unknown key"
-                            f"{_suggest(key, PROBE_SCHEMA)}; allowed: {', '.join(PROBE_SCHEMA)}")
-        kind, _, allowed = PROBE_SCHEMA[key]
-        out[key] = _check(f"probes.{i}.{key}", value, kind, allowed)
+    out = _check_table(f"probes.{i}", p, PROBE_SCHEMA)
     for key, wanted in (("name", "a string"), ("kind", f"one of {', '.join(PROBE_KINDS)}"),
                         ("x", NONNEG)):
         if key not in out:

@@ -34,7 +34,6 @@ from . import kernels
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Pairs:
-    i: jax.Array
     j: jax.Array
     fluid: jax.Array
     wall: jax.Array
@@ -48,12 +47,12 @@ class Pairs:
     vy: jax.Array
 
     def gather(self, a):
-        """a (N,) per particle -> (B, K), the neighbour's value in each slot."""
+        """a (N,) per particle -> (Nf, K), the neighbour's value in each slot."""
         return a[self.j]
 
     def own(self, a):
-        """a (N,) per particle -> (B, 1), the row's own value, broadcast against the slots."""
-        return a[self.i][:, None]
+        """a (N,) per particle -> (Nf, 1), the row's own value, broadcast against the slots."""
+        return a[:self.j.shape[0], None]
 
 
 def safe_norm(r2):
@@ -62,18 +61,15 @@ def safe_norm(r2):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
 
 
-def build(position, velocity, idx, *, n_fluid: int, h: float, rows=None) -> Pairs:
-    """Pair quantities for fluid rows of a Dense neighbour list `idx` (N, K).
-
-    rows: (B,) indices of the fluid particles to build (default all, B = Nf)."""
+def build(position, velocity, idx, *, n_fluid: int, h: float) -> Pairs:
+    """Pair quantities for the fluid rows of a Dense neighbour list `idx` (N, K)."""
     n = position.shape[0]
-    i = jnp.arange(n_fluid) if rows is None else rows
-    j = idx[i]
+    j = idx[:n_fluid]
     valid = j < n
     jc = jnp.where(valid, j, 0)
     x, y = position[:, 0], position[:, 1]
-    rx = x[i][:, None] - x[jc]
-    ry = y[i][:, None] - y[jc]
+    rx = x[:n_fluid, None] - x[jc]
+    ry = y[:n_fluid, None] - y[jc]
     r2 = rx * rx + ry * ry
     q = safe_norm(r2) / h
     inside = valid & (q < kernels.SUPPORT)
@@ -81,17 +77,17 @@ def build(position, velocity, idx, *, n_fluid: int, h: float, rows=None) -> Pair
     wall = valid & (j >= n_fluid)
     f = kernels.f_over_r(q, h)
     u, v = velocity[:, 0], velocity[:, 1]
-    return Pairs(i=i, j=jc, fluid=fluid, wall=wall, rx=rx, ry=ry, r2=r2,
+    return Pairs(j=jc, fluid=fluid, wall=wall, rx=rx, ry=ry, r2=r2,
                  w=jnp.where(fluid, kernels.w(q, h), 0.0), f=jnp.where(fluid, f, 0.0),
                  f_wall=jnp.where(wall & inside, f, 0.0),
-                 vx=u[i][:, None] - u[jc], vy=v[i][:, None] - v[jc])
+                 vx=u[:n_fluid, None] - u[jc], vy=v[:n_fluid, None] - v[jc])
 
 
 def reduce_slots(*exprs):
     """Sum pair expressions over the slots.
 
-    exprs: (B, K) arrays, or (x, y) pairs of them, or None (a term the scene does not trace:
-    skipped). Returns the sums in the same order and form ((B,) or ((B,), (B,))). The terms of
+    exprs: (Nf, K) arrays, or (x, y) pairs of them, or None (a term the scene does not trace:
+    skipped). Returns the sums in the same order and form ((Nf,) or ((Nf,), (Nf,))). The terms of
     one rate are added slot by slot first (`add`), so each rate is one reduction."""
     out = []
     for e in exprs:

@@ -64,15 +64,13 @@ def make_rates(scene, particles, boundary_motion=None):
     press = PRESSURE[scene.pressure]
     diffusion = scene.density_diffusion != "none"
 
-    rows_pass = lambda fn, n_rows: fn(jnp.arange(n_rows))  # one pass over every row
-
     def rates(y, t, params, idx):
         pos_f, vel_f, rho_f = y
         wall_pos, wall_vel = boundary_motion(t, params)
         pos = jnp.concatenate([pos_f, wall_pos])
         vel = jnp.concatenate([vel_f, wall_vel])
         rho = jnp.concatenate([rho_f, wall_rho])
-        pairs_of = lambda rows: pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h, rows=rows)
+        pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h)  # shared by every pass below
         p = eos.pressure(rho, rho0, params.c0)
         if scene.wall_pressure:
             p_wall = boundaries.wall_pressure(pos, p, rho, idx, n_fluid=nf, h=h,
@@ -82,45 +80,41 @@ def make_rates(scene, particles, boundary_motion=None):
         f = Fields(rho=rho, p=p, c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=None)
         if scene.laminar_viscosity:
             mu_f = jnp.full_like(rho_f, params.mu_water)
-            if scene.sediment_law is not None:
-                @jax.named_scope("rheology")
-                def sediment_mu(rows):  # its own pass: every pair term needs mu_j
-                    gdot = rheology.shear_rate(rheology.velocity_gradient(pairs_of(rows), f, nf))
-                    return rheology.effective_viscosity(scene.sediment_law, gdot, params)
-                mu_f = jnp.where(sediment, rows_pass(sediment_mu, nf), mu_f)
+            if scene.sediment_law is not None:  # its own pass: every pair term needs mu_j
+                with jax.named_scope("rheology"):
+                    gdot = rheology.shear_rate(rheology.velocity_gradient(pr, f, nf))
+                    mu_s = rheology.effective_viscosity(scene.sediment_law, gdot, params)
+                mu_f = jnp.where(sediment, mu_s, mu_f)
             f = Fields(rho=rho, p=p, c=f.c, mass=mass,
                        mu=jnp.concatenate([mu_f, jnp.full_like(wall_rho, params.mu_water)]))
 
-        def pair_terms(rows):
-            """The rates of `rows` (B,): every term's pair expression, one reduction each."""
-            pr = pairs_of(rows)
-            m = viscosity.m_ij(pr, h)
-            pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
-            lam, walls = scene.laminar_viscosity, scene.wall_pressure
+        # every term's pair expression, one reduction per rate
+        m = viscosity.m_ij(pr, h)
+        pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
+        lam, walls = scene.laminar_viscosity, scene.wall_pressure
+        if diffusion:
             same = (pr.own(phase) == pr.gather(phase)) if scene.sediment_law else None
-            acc, drho, corr = pairs_mod.reduce_slots(
-                pairs_mod.add(press(pr, f, pi, nf),
-                              viscosity.laminar(pr, f, nf, h) if lam else None,
-                              boundaries.repulsion(pr, normal, params, dp, two_sided=two_sided),
-                              boundaries.wall_support(pr, f, nf) if walls else None,
-                              boundaries.wall_friction(pr, f, nf, h) if walls and lam else None),
-                pairs_mod.add(cont(pr, f, nf),
-                              boundaries.wall_continuity(pr, f) if walls else None,
-                              jax.named_scope("density_diffusion")(density_diffusion.diffusion)(
-                                  scene.density_diffusion, pr, f, params, nf, h, rho0=rho0,
-                                  y=pos[:, 1], same_phase=same) if diffusion else None),
-                xsph.correction(pr, f, params, nf) if scene.xsph else None)
-            corr = jnp.stack(corr, axis=-1) if corr is not None else None
-            return jnp.stack(acc, axis=-1), drho, corr, jnp.max(jnp.abs(m), axis=1, initial=0.0)
-
-        acc, drho, corr, max_m = rows_pass(pair_terms, nf)
-        acc = acc.at[:, 1].add(-params.gravity)
-        drdt = vel_f + corr if scene.xsph else vel_f
+            with jax.named_scope("density_diffusion"):
+                diffused = density_diffusion.diffusion(scene.density_diffusion, pr, f, params, nf,
+                                                       h, rho0=rho0, y=pos[:, 1], same_phase=same)
+        acc, drho, corr = pairs_mod.reduce_slots(
+            pairs_mod.add(press(pr, f, pi, nf),
+                          viscosity.laminar(pr, f, nf, h) if lam else None,
+                          boundaries.repulsion(pr, normal, params, dp, two_sided=two_sided),
+                          boundaries.wall_support(pr, f, nf) if walls else None,
+                          boundaries.wall_friction(pr, f, nf, h) if walls and lam else None),
+            pairs_mod.add(cont(pr, f, nf),
+                          boundaries.wall_continuity(pr, f) if walls else None,
+                          diffused if diffusion else None),
+            xsph.correction(pr, f, params, nf) if scene.xsph else None)
+        acc = jnp.stack([acc[0], acc[1] - params.gravity], axis=-1)
+        drdt = vel_f + jnp.stack(corr, axis=-1) if scene.xsph else vel_f
+        max_m = jnp.max(jnp.abs(m), initial=0.0)
 
         aux = dict(
             max_accel=jnp.max(jnp.linalg.norm(acc, axis=-1)),
             max_c=jnp.max(f.c[:nf]),
-            max_m=jnp.max(max_m),
+            max_m=max_m,
             min_rho_over_mu=jnp.min(rho_f / f.mu[:nf]) if f.mu is not None else jnp.inf,
         )
         return (drdt, acc, drho), aux
@@ -153,8 +147,7 @@ def make_step(scene, particles, *, axis_name=None):
     park = parking_positions(scene)
 
     def step(state: State, params, nbrs):
-        if scene.integrator == "verlet" and state.rates is None:
-            state = prime(state, params, nbrs)  # a lone call; rollouts prime once, before scan
+        state = prime(state, params, nbrs)  # only a lone call's: rollouts prime before the scan
         nbrs = search.update(state.position, nbrs, axis_name)
         active = state.active
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
@@ -164,9 +157,8 @@ def make_step(scene, particles, *, axis_name=None):
         else:
             (y, aux), k = integrate.predictor_corrector(f, y, state.time, dt), None
         pos_f, vel_f, rho_f = y
-        bad = _bad(pos_f, vel_f, rho_f / rho0_f, params.c0, tank=scene.tank if active is not None else None,
-                   dp=scene.dp)
-        where = dict()
+        bad = _bad(pos_f, vel_f, rho_f / rho0_f, params.c0,
+                   tank=scene.tank if active is not None else None, dp=scene.dp)
         if active is not None:
             bad = bad & active[:nf]  # newly excluded this step
             where = dict(x=pos_f[:, 0], y=pos_f[:, 1], speed=jnp.linalg.norm(vel_f, axis=-1),
@@ -188,7 +180,8 @@ def make_step(scene, particles, *, axis_name=None):
                             density=state.density.at[:nf].set(rho_f), time=t_new)
         dt_bound = integrate.step_bound(scene.h, alpha=params.alpha, beta=params.beta,
                                         cfl=scene.cfl, **aux)
-        diag = dict(dt_bound=dt_bound, bad=jnp.any(bad), first_bad=jnp.argmax(bad).astype(jnp.int32))
+        diag = dict(dt_bound=dt_bound, bad=jnp.any(bad),
+                    first_bad=jnp.argmax(bad).astype(jnp.int32))
         if active is not None:
             diag.update(newly_excluded=bad, excluded_where=where)
         return new, nbrs, diag
