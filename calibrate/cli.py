@@ -1,6 +1,7 @@
 """`sphjax calibrate CASE --data FILE|DATASET [--params k1,k2] [--method lm|adam] [--iters N]
-[--jacobian ad|fd] [--loss eq26|lsq] [--lr A] [--window T] [--landscape N] [--landscape-factor F]
-[--bounds KEY=LO:HI ...] [--set k=v ...] [--out DIR]`."""
+[--jacobian auto|ad|fd] [--start case|global] [--refine DP] [--loss eq26|lsq] [--lr A]
+[--window T] [--landscape N] [--landscape-factor F] [--bounds KEY=LO:HI ...] [--set k=v ...]
+[--out DIR]`. The choices it makes where no flag is given: calibrate/defaults.py."""
 from __future__ import annotations
 
 import json
@@ -18,9 +19,16 @@ def add_parser(sub):
                    "or a shipped data set: rondon_loose, birnbaum")
     c.add_argument("--params", default="sediment.mu_B,sediment.tau_B")
     c.add_argument("--method", default="lm", choices=("lm", "adam"))
-    c.add_argument("--iters", type=int, default=15)
-    c.add_argument("--jacobian", default="ad", choices=("ad", "fd"),
-                   help="LM Jacobian: autodiff (jacfwd) or central differences (chaotic rollouts)")
+    c.add_argument("--iters", type=int, default=30,
+                   help="iteration cap (LM stops earlier on its own rules)")
+    c.add_argument("--jacobian", default="auto", choices=("auto", "ad", "fd"),
+                   help="LM Jacobian: exact (jacfwd), batched central differences, or auto: the "
+                   "exact one while it agrees with differences")
+    c.add_argument("--start", default="case", choices=("case", "global"),
+                   help="start from the case's values, or from the best point of a batched "
+                   "coarse grid over the bounds (rough costs)")
+    c.add_argument("--refine", type=float, default=None, metavar="DP",
+                   help="fit at this coarse dp first, then at the case's dp from its optimum")
     c.add_argument("--loss", default="eq26", choices=("eq26", "lsq"))
     c.add_argument("--lr", type=float, default=0.1, help="Adam step in log-space")
     c.add_argument("--window", type=float, default=None, help="truncate gradients every T s")
@@ -80,43 +88,74 @@ def main(args) -> int:
 
     from sphjax import case, probes
 
-    from . import observations, plots
+    from . import defaults, observations, plots, report
     from .fit import Fit
 
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     bounds = parse_bounds(args.bounds, names)
     check_landscape(args.landscape, args.landscape_factor, names)
-    # float64 unless asked otherwise (--set precision="float32" is ~2x faster): a derivative
-    # through tens of thousands of steps keeps more digits. (Float32 Jacobians were once NaN;
-    # the cause, the wall pressure's num/den^2, is fixed: sphjax/boundaries.py.)
+    if args.refine is not None and not args.refine > 0:
+        raise CaseError(f"--refine {args.refine:g}: expected a coarse particle spacing dp > 0")
     sets = list(args.set)
-    if not any(s.split("=", 1)[0].strip() == "precision" for s in sets):
-        sets.append('precision="float64"')
     cfg = case.load(args.case, sets)
     if Path(args.data).is_file():
         obs = observations.load(args.data, t_end=cfg["t_end"],
                                 probes=probes.columns(cfg["probes"]))
     else:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
+    Fit.check_names(names)   # before the defaults read the case's values
+    Fit.check_start(names, [cfg[n] for n in names])
+    extra, cap_note = defaults.cap_for(cfg, sets, names)
+    if extra:
+        sets += extra
+        cfg = case.load(args.case, sets)
+    law_bounds, bounds_note = defaults.bounds_for(cfg, names, bounds)
+    bounds = {**law_bounds, **bounds}
+    chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note) if x]
+    log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
     for warning in case.warnings(cfg):
         log(warning)
     if cfg["precision"] == "float64":   # only once the input is known good
         jax.config.update("jax_enable_x64", True)
-    fit = Fit(cfg, obs, names, loss=args.loss, window=args.window, bounds=bounds)
     out = Path(args.out or f"runs/{cfg['name']}_calibration")
     out.mkdir(parents=True, exist_ok=True)
-    log(f"calibrating {', '.join(names)} of {cfg['name']} ({fit.scene.n_fluid} particles) on "
-        f"{len(obs)} observations, {args.method}")
-    res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=args.jacobian,
+    stages, p_init, t_all, start = [], None, 0.0, None
+    levels = ([(f"coarse dp {args.refine:g}", sets + [f"dp={args.refine:g}"])]
+              if args.refine is not None else []) + [(f"dp {cfg['dp']:g}", sets)]
+    for k, (label, level_sets) in enumerate(levels):
+        level_cfg = case.load(args.case, level_sets) if level_sets is not sets else cfg
+        fit = Fit(level_cfg, obs, names, loss=args.loss, window=args.window, bounds=bounds,
                   log=log)
+        log(f"calibrating {', '.join(names)} of {cfg['name']} at {label} "
+            f"({fit.scene.n_fluid} particles, dt {fit.scene.dt:.3g} s) on {len(obs)} "
+            f"observations, {args.method}, jacobian {args.jacobian}")
+        grid_s = 0.0
+        if args.start == "global" and k == 0:
+            start = fit.global_start(log=log)
+            p_init, grid_s = start["best"], start["wall_s"]
+        res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=args.jacobian,
+                      p_init=p_init, log=log)
+        res["wall_s"] += grid_s
+        t_all += res["wall_s"]
+        p_init = res["fitted"]
+        stages.append(dict(label=label, dp=fit.scene.dp, fitted=res["fitted"],
+                           error=res["error"], wall_s=res["wall_s"],
+                           iterations=len(res["history"])))
+    res["defaults"] = chosen
+    if start:
+        res["global_start"] = start
+    if len(stages) > 1:
+        res["stages"], res["wall_s"] = stages, t_all
     if args.landscape:
         res["landscape"] = fit.landscape(res["fitted"], factor=args.landscape_factor,
                                          n=args.landscape, log=log)
+    res["identifiability"] = report.identifiability(names, res["fitted"],
+                                                    res["standard_errors"], res["correlation"])
     (out / "calibration.json").write_text(json.dumps(json_ready(res), indent=2, allow_nan=False))
     plots.all(res, obs, out)
-    for n, v, s in zip(names, res["fitted"], res["standard_errors"]):
-        log(f"{n} = {v:.5g} +- {s:.2g}")
+    for line in res["identifiability"]:
+        log(line)
     log(f"error {res['error']:.4g} after {len(res['history'])} iterations, "
-        f"{res['wall_s']:.1f} s -> {out}")
+        f"{res['wall_s']:.1f} s of fit -> {out}")
     return 0

@@ -1,6 +1,8 @@
 """Fit driver: chosen Params fields (log-space, bounded) fitted to observations by
-Levenberg-Marquardt (residual Jacobian by jax.jacfwd or central differences) or Adam
-(jax.value_and_grad), with the Gauss-Newton covariance at the optimum and a loss landscape.
+Levenberg-Marquardt (residual Jacobian exact, by jax.jacfwd, or by batched central differences,
+or chosen between them as the fit goes: calibrate/jacobian.py) or Adam (jax.value_and_grad),
+with the Gauss-Newton covariance at the optimum, a global first guess on a vmapped grid
+(`global_start`) and a loss landscape.
 
 Parameters are fitted in log-space, z = log p, and every step is projected back into the box
 [log lo, log hi] (default bounds [p0 / 100, 100 p0]). (A sigmoid map onto the box was tried
@@ -10,7 +12,6 @@ on the twin experiment, mu_B stuck at its lower bound from 1/3 of the truth.) Re
 """
 from __future__ import annotations
 
-import functools
 import time
 
 import jax
@@ -19,19 +20,17 @@ import numpy as np
 
 from sphjax import case
 from sphjax.case import CaseError
-from sphjax.ensemble import PARAM_KEYS
+from sphjax.ensemble import AXIS, PARAM_KEYS
 from sphjax.probes import make_probes
 
-from . import optim
+from . import jacobian as jac_mod, optim
 from .model import ForwardModel
 
 
-FD_STEP = 0.05  # log-space step of the finite-difference Jacobian (5 %)
 MAX_REJECTED = 5  # LM stops after this many rejected trial steps in a row (damping x 2^15)
-# |d r_i / d log p| above this is no physical sensitivity (residuals are relative, O(1)): the
-# derivative of the rollout has blown up (measured: 1.8e17 for the Birnbaum HBP fit at dp 0.0084,
-# where central differences give entries of order 1)
-MAX_SENSITIVITY = 1e6
+FTOL = 1e-2  # LM stops when two accepted steps in a row each lower the cost by less than this
+BROYDEN = 4  # accepted steps on rank-1 updates between computed Jacobians
+GROW, GROW_ATTEMPTS = 1.25, 3  # neighbour capacity growth on an overflow, and how often
 
 
 class FitError(RuntimeError):
@@ -40,13 +39,8 @@ class FitError(RuntimeError):
 
 class Fit:
     def __init__(self, cfg, obs, names, *, loss="eq26", bounds=None, window=None,
-                 capacity_multiplier=None):
-        allowed = ", ".join(k for k in PARAM_KEYS if k != "c0")
-        if not names:
-            raise CaseError(f"--params: expected one or more of {allowed}")
-        for n in names:
-            if n not in PARAM_KEYS or n == "c0":
-                raise CaseError(f"--params {n}: not a calibratable Params key; allowed: {allowed}")
+                 capacity_multiplier=None, log=print):
+        self.check_names(names)
         if loss not in ("eq26", "lsq"):
             raise CaseError(f"--loss {loss!r}: expected 'eq26' or 'lsq'")
         self.cfg, self.obs, self.names, self.loss_kind = cfg, obs, list(names), loss
@@ -54,31 +48,41 @@ class Fit:
         self.fields = [PARAM_KEYS[n] for n in names]
         dtype = jnp.dtype(self.scene.precision)
         p0 = np.array([float(getattr(self.params, f)) for f in self.fields])
-        for n, v in zip(self.names, p0):
-            if not v > 0:
-                raise CaseError(f"--params {n}: its case value {v:g} must be > 0 for a log-space "
-                                f"fit (start it with --set {n}=...)")
+        self.check_start(self.names, p0)
         # bounds: [[lo, hi]] per name, or {name: [lo, hi]} for some (the rest [p0 / 100, 100 p0])
         default = {n: [v / 100, v * 100] for n, v in zip(self.names, p0)}
         if isinstance(bounds, dict):
             bounds = [bounds.get(n, default[n]) for n in self.names]
         b = np.array(bounds if bounds is not None else [default[n] for n in self.names], float)
         self.lo, self.hi = jnp.asarray(np.log(b[:, 0]), dtype), jnp.asarray(np.log(b[:, 1]), dtype)
-        # the neighbour list is allocated once for the whole fit: generous headroom
-        if capacity_multiplier is None:
-            capacity_multiplier = max(2.0, cfg["neighbors.capacity_multiplier"])
+        # the case's neighbour capacity (times capacity_multiplier), grown on an overflow
+        self.log = log
+        self.capacity_multiplier = capacity_multiplier or 1.0
         self.model = ForwardModel(self.scene, self.particles, obs, window=window,
-                                  capacity_multiplier=capacity_multiplier,
+                                  capacity_multiplier=self.capacity_multiplier,
                                   probe_specs=cfg["probes"],
                                   probe_sample=make_probes(cfg, self.particles))
         self.obs_v = jnp.asarray(obs.value, dtype)
         scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
         self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
         self.traces = 0  # incremented when the residual function is (re)traced
-        self._vg = jax.jit(jax.value_and_grad(self._cost_aux, has_aux=True))
-        self._jac = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
-        self._res = jax.jit(self._residuals)
-        self._cost = jax.jit(lambda z: self._cost_aux(z)[0])
+        self._compile()
+
+    @staticmethod
+    def check_names(names):
+        allowed = ", ".join(k for k in PARAM_KEYS if k != "c0")
+        if not names:
+            raise CaseError(f"--params: expected one or more of {allowed}")
+        for n in names:
+            if n not in PARAM_KEYS or n == "c0":
+                raise CaseError(f"--params {n}: not a calibratable Params key; allowed: {allowed}")
+
+    @staticmethod
+    def check_start(names, values):
+        for n, v in zip(names, values):
+            if not v > 0:
+                raise CaseError(f"--params {n}: its case value {v:g} must be > 0 for a log-space "
+                                f"fit (start it with --set {n}=...)")
 
     # parameter transform -------------------------------------------------------------
     def to_params(self, z):
@@ -91,12 +95,18 @@ class Fit:
     def to_z(self, p):
         return self.project(jnp.log(jnp.asarray(p, self.lo.dtype)))
 
-    def _residuals(self, z):
+    def _residuals(self, z, step=None):
         self.traces += 1
         p = self.to_params(z)
         params = self.params.replace(**{f: p[i] for i, f in enumerate(self.fields)})
-        pred, aux = self.model.forward(params)
+        pred, aux = self.model.forward(params, step=step)
         return self.rw * (pred - self.obs_v), (pred, aux)
+
+    def _residuals_batch(self, zs):
+        """_residuals over the rows of zs in one vmapped rollout, whose members rebuild their
+        neighbour lists together (one lax.cond for the batch, as in sphjax.ensemble)."""
+        one = lambda z: self._residuals(z, step=self.model.step_batched)  # noqa: E731
+        return jax.vmap(one, axis_name=AXIS)(zs)
 
     def _residuals_with_r(self, z):
         r, aux = self._residuals(z)
@@ -112,78 +122,224 @@ class Fit:
 
     @staticmethod
     def _check(aux, what):
-        if bool(aux["overflow"]):
-            raise FitError(f"neighbour list overflowed during the {what}: raise the fit's "
-                           f"headroom, --set neighbors.capacity_multiplier=3 (the fit uses at least 2)")
-        if bool(aux["unstable"]):
+        if bool(np.any(np.asarray(aux["unstable"]))):
             raise FitError(f"the rollout went unstable during the {what}: narrow the bounds")
 
+    # evaluations: each grows the neighbour list and redoes itself on an overflow ------------
+    def _compile(self):
+        self._res_fn = jax.jit(self._residuals)
+        self._res_batch_fn = jax.jit(self._residuals_batch)
+        self._jac_ad_fn = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
+        self._jvp_fn = jax.jit(lambda z, v: jax.jvp(self._residuals, (z,), (v,), has_aux=True))
+        self._vg_fn = jax.jit(jax.value_and_grad(self._cost_aux, has_aux=True))
+
+    def _call(self, fn, aux_of, *args):
+        for attempt in range(GROW_ATTEMPTS + 1):
+            out = getattr(self, fn)(*args)
+            if not bool(np.any(np.asarray(aux_of(out)["overflow"]))):
+                return out
+            if attempt == GROW_ATTEMPTS:
+                raise FitError(f"neighbour list still overflows at {self.model.capacity} slots: "
+                               f"--set neighbors.capacity_multiplier=3")
+            old = self.model.capacity
+            self.capacity_multiplier *= GROW
+            self.model.allocate(self.capacity_multiplier)
+            self._compile()
+            self.log(f"  neighbour list overflowed: {old} -> {self.model.capacity} slots per "
+                     f"particle, evaluation redone (compiles again)")
+
+    def _res(self, z):
+        """(r, (pred, aux)) at z: one forward run."""
+        return self._call("_res_fn", lambda o: o[1][1], z)
+
+    def _res_batch(self, zs):
+        """(r (B, n), (pred, aux)) at the rows of zs: one batched rollout."""
+        return self._call("_res_batch_fn", lambda o: o[1][1], jnp.asarray(zs, self.lo.dtype))
+
+    def _jac(self, z):
+        """(J, (r, (pred, aux))): the exact Jacobian by jax.jacfwd."""
+        return self._call("_jac_ad_fn", lambda o: o[1][1][1], z)
+
+    def _vg(self, z):
+        return self._call("_vg_fn", lambda o: o[0][1][1], z)
+
+    def _cost(self, z):
+        """0.5 |r|^2 at a trial point; inf where the rollout went unstable (a flagged evaluation,
+        which LM rejects)."""
+        r, (pred, aux) = self._res(z)
+        self._trial = (r, pred, aux)   # kept for a Broyden update of the Jacobian
+        return jnp.where(jnp.asarray(aux["unstable"]), jnp.inf, 0.5 * jnp.sum(r * r))
+
+    def _jvp(self, z, v):
+        """(r, J v, (pred, aux)): the exact derivative along one direction v (one tangent)."""
+        return self._call("_jvp_fn", lambda o: o[2][1], z, jnp.asarray(v, self.lo.dtype))
+
+    def _jac_fd(self, z, step=jac_mod.FD_STEP, log=None):
+        """Central finite-difference Jacobian in log-space: the 2k + 1 runs as one batched
+        rollout. Returns (J, (r, (pred, aux))) at z, as _jac does."""
+        t0 = time.perf_counter()
+        zs = jac_mod.stencil(np.asarray(z, float), step)
+        rb, (pb, aux) = self._res_batch(zs)
+        self._check(aux, "finite-difference Jacobian")
+        r, J = jac_mod.from_stencil(rb, step)
+        (log or self.log)(f"  finite-difference Jacobian: {len(zs)} runs in one batch, "
+                          f"{time.perf_counter() - t0:.0f} s")
+        one = lambda a: a[0]  # noqa: E731
+        return (jnp.asarray(J, self.lo.dtype),
+                (jnp.asarray(r, self.lo.dtype), (pb[0], jax.tree.map(one, aux))))
+
     def _check_jacobian(self, J, jacobian):
-        a = np.abs(np.asarray(J, float))
-        if np.all(np.isfinite(a)) and a.max(initial=0.0) <= MAX_SENSITIVITY:
+        if jac_mod.usable(J):
             return
+        a = np.abs(np.asarray(J, float))
         worst = [n for n, col in zip(self.names, a.T) if not np.all(np.isfinite(col))
-                 or col.max() > MAX_SENSITIVITY]
+                 or col.max() > jac_mod.MAX_SENSITIVITY]
         size = "not finite" if not np.all(np.isfinite(a)) else f"up to {a.max():.3g}"
-        hint = ("the exact derivative of this rollout has blown up: use --jacobian fd, a shorter "
-                "--window or a lower sediment.mu_max" if jacobian == "ad" else "narrow the bounds")
+        hint = ("the exact derivative of this rollout has blown up: use --jacobian auto or fd, "
+                "a shorter --window or a lower sediment.mu_max" if jacobian == "ad"
+                else "narrow the bounds")
         raise FitError(f"the residual Jacobian is unusable (d r / d log p {size} for "
                        f"{', '.join(worst)}): {hint}")
 
-    # the fit ---------------------------------------------------------------------------
-    def _jac_fd(self, z, step=FD_STEP, log=print):
-        """Central finite-difference Jacobian in log-space (2 k + 1 forward runs): for rollouts
-        whose exact derivative is dominated by chaos (measured on the Rondon collapse over 0.7 s:
-        d cost / d log tau_B = +171 by jacfwd, -103 by a 1 % difference, -72 by 10 %), a
-        difference over a finite step follows the cost's trend instead of its roughness."""
+    # the first guess -----------------------------------------------------------------------
+    def global_start(self, n=None, batch=8, log=None):
+        """The best point of a coarse grid over the log-bounds: n points per parameter at the
+        centres of n equal log-cells (n = 4 for up to two parameters, 3 for three, 2 beyond),
+        evaluated as batched rollouts of `batch` members. Returns dict(best, error, points,
+        errors) (NaN where a member went unstable)."""
+        log = log or self.log
+        k = len(self.names)
+        n = n or {1: 6, 2: 4, 3: 3}.get(k, 2)
+        lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
+        axes = [lo[i] + (hi[i] - lo[i]) * (np.arange(n) + 0.5) / n for i in range(k)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, k)
+        errs = np.full(len(pts), np.nan)
         t0 = time.perf_counter()
-        r, aux = self._res(z)
-        cols = []
-        for k in range(z.shape[0]):
-            e = jnp.zeros_like(z).at[k].set(step)
-            (r_hi, (_, a_hi)), (r_lo, (_, a_lo)) = self._res(z + e), self._res(z - e)
-            self._check(a_hi, "finite-difference Jacobian")
-            self._check(a_lo, "finite-difference Jacobian")
-            cols.append((r_hi - r_lo) / (2 * step))
-            log(f"  finite-difference Jacobian: {self.names[k]} done, {2 * k + 3}/"
-                f"{2 * z.shape[0] + 1} runs, {time.perf_counter() - t0:.0f} s")
-        return jnp.stack(cols, axis=1), (r, aux)
+        for s in range(0, len(pts), batch):
+            zs = pts[s:s + batch]
+            zs_full = np.concatenate([zs, np.repeat(zs[-1:], batch - len(zs), 0)])  # one shape
+            rb, (_, aux) = self._res_batch(zs_full)
+            e = np.sqrt(np.mean(np.asarray(rb, float) ** 2, axis=1))[:len(zs)]
+            bad = np.asarray(aux["unstable"], bool)[:len(zs)] | ~np.isfinite(e)
+            errs[s:s + len(zs)] = np.where(bad, np.nan, e)
+            done = time.perf_counter() - t0
+            left = done / (s + len(zs)) * (len(pts) - s - len(zs))
+            log(f"global start: {s + len(zs)}/{len(pts)} grid points, best error "
+                f"{np.nanmin(errs, initial=np.inf):.4g}, {done:.0f} s, ETA {left:.0f} s")
+        if not np.any(np.isfinite(errs)):
+            raise FitError("global start: every grid point went unstable: narrow the bounds")
+        i = int(np.nanargmin(errs))
+        best = np.exp(pts[i])
+        log("global start: best grid point " + ", ".join(
+            f"{nm} = {v:.4g}" for nm, v in zip(self.names, best)) + f" (error {errs[i]:.4g})")
+        return dict(best=best.tolist(), error=float(errs[i]), points=np.exp(pts).tolist(),
+                    errors=errs.tolist(), wall_s=time.perf_counter() - t0)
 
-    def run(self, *, method="lm", iters=20, p_init=None, lr=0.1, tol=1e-6, log=print,
-            jacobian="ad"):
-        """jacobian (LM only): "ad" (jax.jacfwd through the rollout) or "fd" (_jac_fd)."""
+    # the fit ---------------------------------------------------------------------------
+    def _choose(self, z, log, J_ad=None):
+        """--jacobian auto at z: both Jacobians (J_ad: the exact one, when already known),
+        compared. The exact one is first taken along the descent direction of the differences
+        alone (one tangent: a blown-up or wrong-way derivative costs one pass to detect), and
+        in full only when that agrees. Returns (J, (r, (pred, aux)), record)."""
+        J_fd, out = self._jac_fd(z, log=log)
+        t0 = time.perf_counter()
+        if J_ad is None:
+            v = -np.asarray(J_fd.T @ out[0], float)
+            v = v / np.linalg.norm(v) if np.linalg.norm(v) > 0 else np.ones_like(v) / len(v) ** .5
+            _, jv, _ = self._jvp(z, v)
+            cmp = jac_mod.compare(np.asarray(jv)[:, None], np.asarray(J_fd @ v)[:, None],
+                                  out[0], ["the descent direction"])
+            if not cmp["agree"]:
+                log(f"  jacobian check ({time.perf_counter() - t0:.0f} s, one tangent): "
+                    f"{cmp['reason']} -> finite differences")
+                return J_fd, out, dict(used="fd", reason=cmp["reason"], check=cmp["columns"])
+            J_ad, _ = self._jac(z)
+        cmp = jac_mod.compare(J_ad, J_fd, out[0], self.names)
+        used = "ad" if cmp["agree"] else "fd"
+        log(f"  jacobian check ({time.perf_counter() - t0:.0f} s for the exact one): "
+            f"{cmp['reason']} -> {'exact' if used == 'ad' else 'finite differences'}")
+        return (J_ad if used == "ad" else J_fd), out, dict(used=used, reason=cmp["reason"],
+                                                          check=cmp["columns"])
+
+    def run(self, *, method="lm", iters=30, p_init=None, lr=0.1, tol=1e-6, ftol=FTOL, log=None,
+            jacobian="auto", broyden=BROYDEN):
+        """jacobian (LM only): "ad" (jax.jacfwd through the rollout), "fd" (batched central
+        differences) or "auto": both at the start, the exact one while they agree, re-checked
+        whenever LM rejects a step; once they disagree, differences for the rest of the fit.
+        broyden: after each computed Jacobian, up to this many accepted steps update it by
+        Broyden's rank-1 secant (the trial run's residuals: no extra run) instead of computing it
+        anew; a step rejected with an updated Jacobian computes it anew.
+        Stops on LM's own rules: a step below tol, two accepted steps in a row that lower the
+        cost by less than ftol (relative) each, MAX_REJECTED rejections in a row, or the iteration cap."""
+        log = log or self.log
         z = self.to_z(p_init if p_init is not None else
                       [float(getattr(self.params, f)) for f in self.fields])
         z_start = z
         hist = []
         t0 = time.perf_counter()
-        n_grad = n_fwd = 0
+        n_grad = n_fwd = n_fd = 0
         if method == "lm":
             init, update = optim.levenberg_marquardt(project=self.project)
         elif method == "adam":
             init, update = optim.adam(lr=lr, project=self.project)
         else:
             raise CaseError(f"--method {method!r}: expected 'lm' or 'adam'")
-        if jacobian not in ("ad", "fd"):
-            raise CaseError(f"--jacobian {jacobian!r}: expected 'ad' or 'fd'")
-        jac = self._jac if jacobian == "ad" else functools.partial(self._jac_fd, log=log)
-        fd_runs = 0 if jacobian == "ad" else 2 * z.shape[0] + 1  # forward runs per Jacobian
+        if jacobian not in ("auto", "ad", "fd"):
+            raise CaseError(f"--jacobian {jacobian!r}: expected 'auto', 'ad' or 'fd'")
+        mode = None if jacobian == "auto" else jacobian
+        fd_runs = 2 * z.shape[0] + 1
+
+        def jac_at(z, J_ad=None):
+            nonlocal mode, n_fd
+            if mode is None or J_ad is not None:
+                J, out, rec = self._choose(z, log, J_ad)
+                mode = rec["used"]
+                n_fd += 1
+            else:
+                J, out = self._jac(z) if mode == "ad" else self._jac_fd(z, log=log)
+                n_fd += mode == "fd"
+                rec = dict(used=mode, reason=f"--jacobian {jacobian}" if jacobian != "auto"
+                           else "kept from the last check")
+            self._check(out[1][1], "fit")
+            self._check_jacobian(J, mode)
+            return J, out, rec
+
         state = init(z)
         J = None  # LM: the Jacobian at z, kept while trial steps are rejected
+        updated = 0  # Broyden updates since J was last computed (0: J is exact or fd)
+        small = 0  # accepted steps in a row that lowered the cost by less than ftol
         rejected = 0
         pred0 = None  # predictions at the start, for the fitted-vs-observed picture
+        stop = f"iteration cap ({iters})"
+        took_all = []
         for it in range(iters):
+            t_it = time.perf_counter()
+            rec_j = None
             if method == "lm":
                 if J is None:
-                    J, (r, (pred, aux)) = jac(z)
-                    self._check(aux, "fit")
-                    self._check_jacobian(J, jacobian)
+                    J, (r, (pred, aux)), rec_j = jac_at(z)
                     n_grad += 1
+                elif rejected and mode == "ad" and jacobian == "auto" and not updated:
+                    J, (r, (pred, aux)), rec_j = jac_at(z, J_ad=J)  # the check, again
+                    n_grad += 1
+                elif updated:
+                    rec_j = dict(used="broyden", reason=f"rank-1 update {updated} of the "
+                                 f"{mode} Jacobian by the last step's residuals (no extra run)")
                 grad = J.T @ r
                 z_new, state, accepted = update(r, J, state, z, self._cost)
                 n_fwd += 1
-                if bool(accepted):
-                    J = None
+                if bool(accepted) and updated < broyden:
+                    # Broyden's update: the secant of the accepted step, J dz = r_new - r
+                    r_new, pred_new, aux = self._trial
+                    dz = z_new - z
+                    J = J + jnp.outer(r_new - r - J @ dz, dz) / (dz @ dz)
+                    updated += 1
+                    r_next = (r_new, pred_new)
+                elif bool(accepted) or updated:
+                    # accepted after the updates' quota, or rejected with an updated J: anew
+                    J, updated, r_next = None, 0, None
+                else:
+                    r_next = None
             else:
                 (cost, (pred, aux)), grad = self._vg(z)
                 self._check(aux, "fit")
@@ -192,29 +348,60 @@ class Fit:
                 z_new, state = update(grad, state, z)
                 accepted = True
             pred0 = pred if pred0 is None else pred0
-            rec = dict(iter=it, error=self.error(r), cost=float(0.5 * r @ r),
+            cost = float(0.5 * r @ r)
+            rec = dict(iter=it, error=self.error(r), cost=cost,
                        grad_norm=float(jnp.linalg.norm(grad)),
-                       params=[float(v) for v in self.to_params(z)], accepted=bool(accepted))
+                       params=[float(v) for v in self.to_params(z)], accepted=bool(accepted),
+                       jacobian=(rec_j or dict(used=mode, reason="kept: the Jacobian at this "
+                                               "point, after a rejected step"))
+                       if method == "lm" else dict(used="ad", reason="adam: jax.value_and_grad"))
             hist.append(rec)
+            took = time.perf_counter() - t_it
+            took_all.append(took)
+            elapsed = time.perf_counter() - t0
+            per = float(np.median(took_all[1:] if len(took_all) > 1 else took_all))
             log(f"iter {it:3d}  error {rec['error']:.5g}  |grad| {rec['grad_norm']:.3g}  "
-                + "  ".join(f"{n} {v:.5g}" for n, v in zip(self.names, rec["params"])))
+                + "  ".join(f"{n} {v:.5g}" for n, v in zip(self.names, rec["params"]))
+                + f"  [{'accepted' if accepted else 'rejected'}, {rec['jacobian']['used']}; "
+                f"{took:.0f} s, {elapsed:.0f} s in all; at the median iteration's pace the cap "
+                f"is {per * (iters - it - 1) / 60:.1f} min away]")
             step = float(jnp.max(jnp.abs(z_new - z)))
             z = z_new
-            if accepted and step < tol:
+            if method == "lm" and r_next is not None:
+                r, pred = r_next
+            if accepted and method == "lm":
+                new_cost = float(state.cost)
+                if step < tol:
+                    stop = f"step below {tol:g}"
+                    break
+                small = small + 1 if cost > 0 and (cost - new_cost) / cost < ftol else 0
+                if small >= 2:
+                    stop = (f"two accepted steps in a row lowered the cost by less than "
+                            f"{100 * ftol:g} % each")
+                    break
+            elif accepted and step < tol:
+                stop = f"step below {tol:g}"
                 break
             rejected = 0 if accepted else rejected + 1
             if rejected >= MAX_REJECTED:
-                break  # no step, however short, lowers the cost: a minimum (to rounding)
-        if J is None:  # (LM after a rejected step still holds the Jacobian at z)
-            J, (r, (pred, aux)) = jac(z)
-            self._check(aux, "fit")
+                stop = f"{MAX_REJECTED} rejected steps in a row (a minimum, to rounding)"
+                break
+        if J is None or updated:  # the covariance needs a computed Jacobian at z
+            J, (r, (pred, aux)), _ = jac_at(z)
             n_grad += 1
+        # the reported figure from one single (unbatched) run at the fitted point
+        r, (pred, aux) = self._res(z)
+        self._check(aux, "final evaluation")
+        n_fwd += 1
+        log(f"stopped: {stop}")
         unc = self.uncertainty(z, r, J)
         return dict(names=self.names, method=method, jacobian=jacobian, loss=self.loss_kind,
+                    stop_reason=stop,
                     initial=[float(v) for v in self.to_params(z_start)],
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
-                    forward_evaluations=n_fwd + fd_runs * n_grad,
+                    forward_evaluations=n_fwd + fd_runs * n_fd,
+                    neighbour_capacity=self.model.capacity,
                     predictions=[float(v) for v in pred],
                     initial_predictions=[float(v) for v in (pred if pred0 is None else pred0)],
                     **unc)
@@ -238,32 +425,24 @@ class Fit:
     def landscape(self, centre, factor=3.0, n=5, log=print):
         """The error (eq. 26, or the RMS residual for loss='lsq') on an n x n log grid of the
         first two parameters, centre / factor .. centre * factor: one vmapped forward run per
-        row of n members, the same compiled function for every row, progress after each.
+        row of n members (the fit's batched rollout, so a row shares the compiled program of the
+        finite-difference Jacobians when n = 2k + 1), progress after each.
         Returns dict(values_0, values_1, error[n][n]) as lists: NaN where a member's rollout
-        overflowed, went unstable or gave no finite error (each is named in the log)."""
+        went unstable or gave no finite error (each is named in the log)."""
         c = np.asarray(centre, float)
         g0 = np.geomspace(c[0] / factor, c[0] * factor, n)
         g1 = np.geomspace(c[1] / factor, c[1] * factor, n)
-        rest = c[2:]
-
-        def err(p0, p1):
-            vals = jnp.concatenate([jnp.stack([p0, p1]), jnp.asarray(rest, p0.dtype)])
-            r, (_, aux) = self._residuals(jnp.log(vals))
-            return jnp.sqrt(jnp.mean(r * r)), aux
-
-        dt = self.lo.dtype
-        row = jax.jit(jax.vmap(err, in_axes=(None, 0)))
         e = np.empty((n, n))
         t0 = time.perf_counter()
         for i, p0 in enumerate(g0):
-            ei, aux = row(jnp.asarray(p0, dt), jnp.asarray(g1, dt))
-            ei = np.asarray(ei, float)
-            bad = (np.asarray(aux["overflow"], bool) | np.asarray(aux["unstable"], bool)
-                   | ~np.isfinite(ei))
+            zs = np.log(np.array([[p0, p1, *c[2:]] for p1 in g1]))
+            rb, (_, aux) = self._res_batch(zs)
+            ei = np.sqrt(np.mean(np.asarray(rb, float) ** 2, axis=1))
+            bad = np.asarray(aux["unstable"], bool) | ~np.isfinite(ei)
             e[i] = np.where(bad, np.nan, ei)
             for p1 in g1[bad]:
                 log(f"landscape: no error at {self.names[0]} = {p0:.4g}, {self.names[1]} = "
-                    f"{p1:.4g} (the rollout overflowed its neighbour list or went unstable)")
+                    f"{p1:.4g} (the rollout went unstable)")
             done = time.perf_counter() - t0
             log(f"landscape row {i + 1}/{n} ({self.names[0]} = {p0:.4g}): min error "
                 f"{np.nanmin(e[i], initial=np.inf):.4g}, {done:.0f} s, "

@@ -5,8 +5,11 @@ Observations are predicted from the frames (every `output_interval`) by linear i
 time; the observables are those of `sphjax.observe` (smooth column integrals, the foremost particle)
 and the case's probes (`sphjax.probes`, the `probe:<column>` quantities; at the frames too, so a
 short pressure peak needs a short output_interval).
-The neighbour list is allocated once, generously, outside the differentiated function; every
-evaluation returns its overflow flag, which the fit driver checks.
+The neighbour list is allocated outside the differentiated function with the case's headroom;
+every evaluation returns its overflow flag, and the fit driver grows the list and redoes the
+evaluation (calibrate/fit.py). (A fixed 2x headroom once cost every evaluation 2.6x: the pair
+terms stream every slot.) `step_batched` is the step for a batch of Params in one vmapped
+rollout (axis sphjax.ensemble.AXIS), whose members rebuild their neighbour lists together.
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ import numpy as np
 
 from sphjax import Phase, observe, probes as probes_mod, rollout
 from sphjax.case import CaseError
+from sphjax.ensemble import AXIS
 from sphjax.step import make_step, neighbor_search
 
 from .observations import NEEDS_X, PROBE
@@ -36,7 +40,7 @@ def interpolation(t_obs, frame_times):
 class ForwardModel:
     """forward(params) -> (predictions (n_obs,), aux dict(overflow, unstable))."""
 
-    def __init__(self, scene, particles, obs, *, capacity_multiplier: float = 2.0,
+    def __init__(self, scene, particles, obs, *, capacity_multiplier: float = 1.0,
                  window: float | None = None, probe_specs=(), probe_sample=None):
         """window: cut the gradient every `window` seconds (truncated backpropagation: each
         window's observations are differentiated through that window only), for long,
@@ -47,13 +51,12 @@ class ForwardModel:
         nf = scene.n_fluid
         dtype = jnp.dtype(scene.precision)
         self.step = make_step(scene, particles)
+        self.step_batched = make_step(scene, particles, axis_name=AXIS)
         # No exclusion in fits: a particle that would be excluded flags the evaluation (the
         # first_bad_step of the report), as an instability does.
         self.state0 = rollout.initial_state(scene, particles).replace(active=None)
-        search = neighbor_search(scene)
-        self.nbrs0 = search.allocate(self.state0.position)
-        extra = int(math.ceil(self.nbrs0.idx.shape[1] * (capacity_multiplier - 1.0)))
-        self.nbrs0 = search.allocate(self.state0.position, extra_capacity=extra)
+        self.search = neighbor_search(scene)
+        self.allocate(capacity_multiplier)
         frame_dt = scene.steps_per_frame * scene.dt
         self.n_frames = max(1, int(math.ceil(obs.t.max() / frame_dt - 1e-9)))
         frame_times = frame_dt * np.arange(self.n_frames + 1)
@@ -86,6 +89,14 @@ class ForwardModel:
         self.mass = jnp.asarray(particles.mass[:nf], dtype)
         self.b = 2.0 * scene.h
 
+    def allocate(self, capacity_multiplier: float):
+        """(Re)allocate the neighbour list: the case's capacity times capacity_multiplier."""
+        self.nbrs0 = self.search.allocate(self.state0.position)
+        extra = int(math.ceil(self.nbrs0.idx.shape[1] * (capacity_multiplier - 1.0)))
+        if extra:
+            self.nbrs0 = self.search.allocate(self.state0.position, extra_capacity=extra)
+        self.capacity = int(self.nbrs0.idx.shape[1])
+
     def observables(self, state, params):
         nf, dp = self.scene.n_fluid, self.scene.dp
         pos = state.position[:nf]
@@ -98,17 +109,19 @@ class ForwardModel:
                  if self.probe_specs else [])
         return jnp.concatenate([sed_h, fs_h, wf[None], sf[None], *probe])
 
-    def forward(self, params):
+    def forward(self, params, *, step=None):
+        step = step or self.step
+
         def frame(carry, k):
             st, nb = carry
             if self.window_frames:
                 cut = (k % self.window_frames) == 0
                 st = jax.tree.map(lambda a: jnp.where(cut, jax.lax.stop_gradient(a), a), st)
-            (st, nb, rep), _ = rollout.scan_steps(self.step, st, params, nb,
+            (st, nb, rep), _ = rollout.scan_steps(step, st, params, nb,
                                                   self.scene.steps_per_frame, checkpoint=True)
             return (st, nb), (self.observables(st, params), rep["first_bad_step"] >= 0)
 
-        state0 = self.step.prime(self.state0, params, self.nbrs0)  # Verlet: the rates at t = 0
+        state0 = step.prime(self.state0, params, self.nbrs0)  # Verlet: the rates at t = 0
         (st, nb), (series, bad) = jax.lax.scan(frame, (state0, self.nbrs0),
                                                jnp.arange(self.n_frames))
         series = jnp.concatenate([self.observables(self.state0, params)[None], series])  # (F+1, C)

@@ -42,6 +42,7 @@ def adam(lr: float = 0.1, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8,
 class LMState(NamedTuple):
     damping: jnp.ndarray
     nu: jnp.ndarray
+    cost: jnp.ndarray  # 0.5 |r|^2 at the last trial point
 
 
 def levenberg_marquardt(damping: float = 1e-2, project=_identity, max_step: float = 1.0):
@@ -55,7 +56,8 @@ def levenberg_marquardt(damping: float = 1e-2, project=_identity, max_step: floa
     (measured: the Rondon fit's first steps were rejected until the damping had grown 300x)."""
 
     def init(z):
-        return LMState(jnp.asarray(damping, z.dtype), jnp.asarray(2.0, z.dtype))
+        return LMState(jnp.asarray(damping, z.dtype), jnp.asarray(2.0, z.dtype),
+                       jnp.asarray(jnp.inf, z.dtype))
 
     def update(r, J, state, z, cost_fn):
         jtj, g = J.T @ J, J.T @ r
@@ -69,7 +71,8 @@ def levenberg_marquardt(damping: float = 1e-2, project=_identity, max_step: floa
         accepted = (rho > 0) & jnp.isfinite(cost1)
         shrink = jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
         new = LMState(jnp.where(accepted, state.damping * shrink, state.damping * state.nu),
-                      jnp.where(accepted, 2.0, state.nu * 2.0).astype(z.dtype))
+                      jnp.where(accepted, 2.0, state.nu * 2.0).astype(z.dtype),
+                      jnp.asarray(cost1, z.dtype))
         return jnp.where(accepted, z + dz, z), new, accepted
 
     return init, update

@@ -14,34 +14,42 @@ from sphjax import case
 def test_optimisers_on_a_quadratic_and_rosenbrock_residuals():
     target = jnp.array([1.0, -2.0])
     init, update = optim.adam(lr=0.1)
-    z, st = jnp.zeros(2), None
+    adam_step = jax.jit(lambda z, st: update(2 * (z - target), st, z))
+    z = jnp.zeros(2)
     st = init(z)
     for _ in range(400):
-        z, st = update(2 * (z - target), st, z)
+        z, st = adam_step(z, st)
     np.testing.assert_allclose(z, target, atol=1e-3)
     res = lambda z: jnp.array([10 * (z[1] - z[0] ** 2), 1 - z[0]])
     cost = lambda z: 0.5 * jnp.sum(res(z) ** 2)
     init, update = optim.levenberg_marquardt()
+    lm_step = jax.jit(lambda z, st: update(res(z), jax.jacfwd(res)(z), st, z, cost))
     z = jnp.array([-1.2, 1.0])
     st = init(z)
     for _ in range(100):
-        z, st, _ = update(res(z), jax.jacfwd(res)(z), st, z, cost)
+        z, st, _ = lm_step(z, st)
     np.testing.assert_allclose(z, [1.0, 1.0], atol=1e-6)
 
 
 def test_twin_two_parameters_recovers_truth_without_retrace(x64):
-    """The twin experiment, small: both Bingham-Cross parameters from 3x the truth."""
+    """The twin experiment, small: both Bingham-Cross parameters from 3x the truth, with the
+    default --jacobian auto, which keeps the exact Jacobian on this smooth rollout."""
     cfg = case.load("lab_gate", ["dp=0.025", "t_end=0.12", f"sediment.mu_max={CAP}",
                                  'precision="float64"'])
     obs = synthetic(cfg, truth=TRUTH)
     truth = np.array(list(TRUTH.values()))
     fit = Fit(cfg, obs, list(TRUTH), bounds=BOUNDS)
     traces = []
-    res = fit.run(method="lm", iters=15, p_init=3 * truth, log=lambda s: traces.append(fit.traces))
+    res = fit.run(method="lm", iters=15, p_init=3 * truth,
+                  log=lambda s: s.startswith("iter") and traces.append(fit.traces))
     np.testing.assert_allclose(res["fitted"], truth, rtol=0.02)
     assert res["history"][-1]["error"] < 0.01 * res["history"][0]["error"]
-    # one compiled Jacobian (and one trial-cost function) serve every iteration
-    assert traces[0] == traces[-1] == 2, traces
+    # compiled once each, for every iteration: the batched differences, the exact Jacobian and
+    # its one-tangent check, the trial-cost run
+    assert traces[0] == traces[-1] == 4, traces
+    first = res["history"][0]["jacobian"]
+    assert first["used"] == "ad" and "agree" in first["reason"], first
+    assert all(h["jacobian"]["used"] in ("ad", "broyden") for h in res["history"])
     assert np.all(np.isfinite(res["standard_errors"])) and abs(res["correlation"][0][1]) < 1
 
 

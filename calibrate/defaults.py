@@ -1,0 +1,56 @@
+"""What a plain `sphjax calibrate` chooses where the user gives no flag, per rheology law.
+
+Each choice is printed at the start of the fit and kept in calibration.json (`defaults`):
+- precision float32 (the case's): finite differences over a 5 % step need no more, and the exact
+  Jacobian is only used where it agrees with them (calibrate/jacobian.py); float64 is ~2x slower.
+- the viscosity cap sediment.mu_max, fixed once per fit (it sets dt through the viscous limit):
+  at least CAP_OVER times the start's viscosity scale (K for hbp, mu_B for the Bingham laws), so
+  the fitted law is not clipped where the material flows. (The Birnbaum HBP fit needed
+  mu_max 100 Pa s by hand: its K fitted to 26 Pa s^n against the case's cap of 20.)
+- bounds in log-space: a flow index n in [0.5, 1.5] (shear thinning to thickening, the range
+  of suspensions), a viscosity (K, mu_B) a factor 10 either side of the start and below half
+  the cap, a yield stress a factor 100 either side (the least known a priori), anything else a
+  factor 100 (Fit's default).
+"""
+from __future__ import annotations
+
+CAP_OVER = 10.0
+VISCOSITY = {"hbp": "sediment.K", "bingham": "sediment.mu_B", "bingham_cross": "sediment.mu_B",
+             "cross": "sediment.mu_B", "newtonian": "sediment.mu_B"}
+
+
+def _given(sets, key):
+    return any(s.split("=", 1)[0].strip() == key for s in sets)
+
+
+def cap_for(cfg, sets, names):
+    """(extra --set entries, note) for the viscosity cap; none when the user set it or no
+    sediment parameter is fitted."""
+    if _given(sets, "sediment.mu_max") or not any(n.startswith("sediment.") for n in names):
+        return [], None
+    law, cap = cfg["sediment.law"], cfg["sediment.mu_max"]
+    key = VISCOSITY[law]
+    want = CAP_OVER * cfg[key]
+    if want <= cap:
+        return [], f"sediment.mu_max {cap:g} Pa s (the case's; >= {CAP_OVER:g}x {key} = {cfg[key]:g})"
+    return ([f"sediment.mu_max={want:g}"],
+            f"sediment.mu_max {want:g} Pa s ({CAP_OVER:g}x the start's {key} = {cfg[key]:g}; "
+            f"the case's {cap:g} would clip the law where it flows; fixed for the fit)")
+
+
+def bounds_for(cfg, names, given):
+    """{name: [lo, hi]} for the fitted names the user gave no --bounds, and a note."""
+    out = {}
+    cap = cfg["sediment.mu_max"]
+    for n in names:
+        if n in given:
+            continue
+        v = cfg[n]
+        if n == "sediment.n":
+            out[n] = [min(0.5, v / 1.5), max(1.5, 1.5 * v)]
+        elif n in ("sediment.K", "sediment.mu_B"):
+            out[n] = [v / 10, max(min(10 * v, cap / 2), 2 * v)]
+        elif n == "sediment.tau_B":
+            out[n] = [v / 100, 100 * v]
+    note = ", ".join(f"{n} {lo:.3g}..{hi:.3g}" for n, (lo, hi) in out.items())
+    return out, (f"bounds {note}" if note else None)

@@ -1,0 +1,86 @@
+"""Jacobians for LM: the batched finite differences equal run-by-run ones, `--jacobian auto`
+turns to differences when the exact Jacobian points the wrong way and records it per iteration,
+the agreement test itself, and the global start on a rough 2-D cost."""
+import numpy as np
+import pytest
+
+from calibrate import jacobian, optim
+from calibrate.fit import Fit
+from calibrate.twin import BOUNDS, CAP, TRUTH, synthetic
+from sphjax import case
+
+NAMES = list(TRUTH)
+
+
+@pytest.fixture(scope="module")
+def small_fit():
+    cfg = case.load("lab_gate", ["dp=0.03", "t_end=0.06", f"sediment.mu_max={CAP}"])
+    obs = synthetic(cfg, truth=TRUTH)
+    return Fit(cfg, obs, NAMES, bounds=BOUNDS, log=lambda s: None)
+
+
+def test_batched_finite_differences_equal_sequential_runs(small_fit):
+    fit = small_fit
+    z = fit.to_z(2 * np.array(list(TRUTH.values())))
+    J, (r, _) = fit._jac_fd(z)
+    seq = np.array([np.asarray(fit._res(zz)[0]) for zz in jacobian.stencil(np.asarray(z))])
+    r_seq, J_seq = jacobian.from_stencil(seq)
+    assert np.abs(J_seq).max() > 1e-3          # the curves do respond to both parameters
+    np.testing.assert_allclose(r, r_seq, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(J, J_seq, rtol=1e-3, atol=1e-3 * np.abs(J_seq).max())
+
+
+def test_auto_switches_to_differences_when_the_exact_jacobian_has_the_wrong_sign(small_fit,
+                                                                              monkeypatch):
+    fit = small_fit
+    exact = fit._jac
+    # a rollout whose exact derivative points the wrong way (as a chaotic one's can): negated
+    monkeypatch.setattr(fit, "_jac", lambda z: (lambda J, out: (-J, out))(*exact(z)))
+    res = fit.run(iters=2, p_init=2 * np.array(list(TRUTH.values())), jacobian="auto")
+    first = res["history"][0]["jacobian"]
+    assert first["used"] == "fd" and "gradient sign differs" in first["reason"], first
+    assert all(h["jacobian"]["used"] in ("fd", "broyden") for h in res["history"])
+    assert res["history"][0]["accepted"]        # the differences' step does lower the cost
+    assert res["error"] < res["history"][0]["error"]
+
+
+def test_agreement_rule():
+    r = np.array([1.0, -0.5, 0.2])
+    J = np.array([[1.0, 0.1], [0.5, -2.0], [0.0, 1.0]])
+    assert jacobian.compare(J * 1.05, J, r, ["a", "b"])["agree"]
+    off = J.copy()
+    off[:, 1] *= 1.5
+    out = jacobian.compare(off, J, r, ["a", "b"])
+    assert not out["agree"] and out["reason"].startswith("b: exact and finite-difference")
+    assert not jacobian.compare(J * 1e9, J, r, ["a", "b"])["agree"]         # blown up
+    assert not jacobian.compare(np.full_like(J, np.nan), J, r, ["a", "b"])["agree"]
+
+
+def test_global_start_finds_the_basin_of_a_rough_cost():
+    """cost = |z - z*|^2 / 2 + ripples with a local minimum every ~0.8 in log-space: LM from a
+    corner stops in a ripple; from the grid's best point it reaches z*."""
+    z_star = np.array([np.pi / 4, -np.pi / 2])   # sin(4 z*) = 0: the ripples vanish there
+    res = lambda z: np.concatenate([z - z_star, 0.6 * np.sin(4 * z)])  # noqa: E731
+
+    fit = Fit.__new__(Fit)
+    fit.names, fit.log = ["a", "b"], lambda s: None
+    fit.lo, fit.hi = np.full(2, -4.0), np.full(2, 4.0)
+    fit._res_batch = lambda zs: (np.array([res(z) for z in np.asarray(zs)]),
+                                 (None, dict(unstable=np.zeros(len(zs), bool))))
+    start = fit.global_start(n=8)
+
+    def lm(z):
+        import jax
+        import jax.numpy as jnp
+        f = lambda z: jnp.concatenate([z - z_star, 0.6 * jnp.sin(4 * z)])  # noqa: E731
+        init, update = optim.levenberg_marquardt(max_step=0.5)
+        z = jnp.asarray(z, float)
+        st = init(z)
+        for _ in range(60):
+            z, st, _ = update(f(z), jax.jacfwd(f)(z), st, z, lambda z: 0.5 * jnp.sum(f(z) ** 2))
+        return np.asarray(z)
+
+    corner = lm([3.0, 3.0])
+    assert np.linalg.norm(corner - z_star) > 0.5          # stuck in a ripple away from z*
+    found = lm(np.log(start["best"]))
+    np.testing.assert_allclose(found, z_star, atol=1e-3)
