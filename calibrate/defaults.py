@@ -3,16 +3,24 @@
 Each choice is printed at the start of the fit and kept in calibration.json (`defaults`):
 - precision float32 (the case's): finite differences over a 5 % step need no more, and the exact
   Jacobian is only used where it agrees with them (calibrate/jacobian.py); float64 is ~2x slower.
-- the viscosity cap sediment.mu_max, fixed once per fit (it sets dt through the viscous limit):
-  at least CAP_OVER times the start's viscosity scale (K for hbp, mu_B for the Bingham laws), so
-  the fitted law is not clipped where the material flows. (The Birnbaum HBP fit needed
-  mu_max 100 Pa s by hand: its K fitted to 26 Pa s^n against the case's cap of 20.)
+- the viscosity cap sediment.mu_max, fixed once per fit (it sets dt through the viscous limit
+  0.125 h^2 rho / mu_max): the largest of the case's cap, CAP_OVER times the start's viscosity
+  scale (K for hbp, mu_B for the Bingham laws), so the fitted law is not clipped where the
+  material flows, and the cap that costs nothing, whose viscous limit equals the acoustic step
+  at this dp. (The Birnbaum HBP fit needed mu_max 100 Pa s by hand: its K fitted to 26 Pa s^n
+  against the case's cap of 20. Rondon's case cap of 5 Pa s clips the Bingham-Cross rest
+  viscosity 1000 mu_B over most of the bounds: measured, the coarse grid's best point was then a
+  plateau where every residual's derivative is zero.)
 - bounds in log-space: a flow index n in [0.5, 1.5] (shear thinning to thickening, the range
   of suspensions), a viscosity (K, mu_B) a factor 10 either side of the start and below half
   the cap, a yield stress a factor 100 either side (the least known a priori), anything else a
   factor 100 (Fit's default).
 """
 from __future__ import annotations
+
+import math
+
+from sphjax import case, integrate
 
 CAP_OVER = 10.0
 VISCOSITY = {"hbp": "sediment.K", "bingham": "sediment.mu_B", "bingham_cross": "sediment.mu_B",
@@ -30,12 +38,19 @@ def cap_for(cfg, sets, names):
         return [], None
     law, cap = cfg["sediment.law"], cfg["sediment.mu_max"]
     key = VISCOSITY[law]
-    want = CAP_OVER * cfg[key]
-    if want <= cap:
-        return [], f"sediment.mu_max {cap:g} Pa s (the case's; >= {CAP_OVER:g}x {key} = {cfg[key]:g})"
-    return ([f"sediment.mu_max={want:g}"],
-            f"sediment.mu_max {want:g} Pa s ({CAP_OVER:g}x the start's {key} = {cfg[key]:g}; "
-            f"the case's {cap:g} would clip the law where it flows; fixed for the fit)")
+    h = case.h_of(cfg)
+    dt_acoustic = integrate.step_bound(
+        h, max_accel=cfg["gravity"] or 1.0, max_c=cfg["c0"], max_m=0.0, min_rho_over_mu=math.inf,
+        alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
+    free = float(f"{0.125 * h * h * cfg['sediment.rho0'] / dt_acoustic:.2g}")
+    scale = CAP_OVER * cfg[key]
+    want = max(cap, scale, free)
+    why = ("the case's" if want == cap else
+           f"{CAP_OVER:g}x the start's {key} = {cfg[key]:g}" if want == scale else
+           f"the largest cap whose viscous limit leaves dt at its acoustic bound at dp {cfg['dp']:g}")
+    note = (f"sediment.mu_max {want:g} Pa s ({why}; case {cap:g}, {CAP_OVER:g}x {key} {scale:g}, "
+            f"free cap {free:g}; fixed for the fit)")
+    return ([f"sediment.mu_max={want:g}"] if want != cap else []), note
 
 
 def bounds_for(cfg, names, given):

@@ -287,14 +287,16 @@ class Fit:
         if jacobian not in ("auto", "ad", "fd"):
             raise CaseError(f"--jacobian {jacobian!r}: expected 'auto', 'ad' or 'fd'")
         mode = None if jacobian == "auto" else jacobian
+        checked_at = None  # where auto last compared the two Jacobians
         fd_runs = 2 * z.shape[0] + 1
 
         def jac_at(z, J_ad=None):
-            nonlocal mode, n_fd
+            nonlocal mode, n_fd, checked_at
             if mode is None or J_ad is not None:
                 J, out, rec = self._choose(z, log, J_ad)
                 mode = rec["used"]
                 n_fd += 1
+                checked_at = np.asarray(z)
             else:
                 J, out = self._jac(z) if mode == "ad" else self._jac_fd(z, log=log)
                 n_fd += mode == "fd"
@@ -319,13 +321,23 @@ class Fit:
                 if J is None:
                     J, (r, (pred, aux)), rec_j = jac_at(z)
                     n_grad += 1
-                elif rejected and mode == "ad" and jacobian == "auto" and not updated:
+                elif (rejected and mode == "ad" and jacobian == "auto" and not updated
+                      and not np.array_equal(np.asarray(z), checked_at)):
                     J, (r, (pred, aux)), rec_j = jac_at(z, J_ad=J)  # the check, again
                     n_grad += 1
                 elif updated:
                     rec_j = dict(used="broyden", reason=f"rank-1 update {updated} of the "
                                  f"{mode} Jacobian by the last step's residuals (no extra run)")
                 grad = J.T @ r
+                if not np.any(np.asarray(J)):
+                    # the residuals do not depend on the parameters here: no step can help
+                    stop = ("the Jacobian is zero: the residuals do not respond to the parameters "
+                            "here (a plateau, e.g. where the viscosity cap binds everywhere)")
+                    hist.append(dict(iter=it, error=self.error(r), cost=float(0.5 * r @ r),
+                                     grad_norm=0.0, params=[float(v) for v in self.to_params(z)],
+                                     accepted=False, jacobian=rec_j or dict(used=mode, reason="")))
+                    pred0 = pred if pred0 is None else pred0
+                    break
                 z_new, state, accepted = update(r, J, state, z, self._cost)
                 n_fwd += 1
                 if bool(accepted) and updated < broyden:
