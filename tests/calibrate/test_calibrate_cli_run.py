@@ -58,7 +58,7 @@ def test_plain_command_with_global_start_and_refine_records_every_choice(tmp_pat
     observations.save(synthetic(cfg, truth=TRUTH, every=0.01), csv)
     out = tmp_path / "fit"
     argv = ["calibrate", "lab_gate", "--data", str(csv), "--start", "global", "--refine", "0.035",
-            "--iters", "1", "--out", str(out)]
+            "--iters", "1", "--jacobian", "fd", "--out", str(out)]
     for s in sets + [f"{k}={3 * v}" for k, v in TRUTH.items()]:
         argv += ["--set", s]
     assert main(argv) == 0
