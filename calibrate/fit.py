@@ -310,6 +310,7 @@ class Fit:
         J = None  # LM: the Jacobian at z, kept while trial steps are rejected
         updated = 0  # Broyden updates since J was last computed (0: J is exact or fd)
         small = 0  # accepted steps in a row that lowered the cost by less than ftol
+        single = None  # (r, pred) of a single (unbatched) run at z, once known
         rejected = 0
         pred0 = None  # predictions at the start, for the fitted-vs-observed picture
         stop = f"iteration cap ({iters})"
@@ -321,9 +322,13 @@ class Fit:
                 if J is None:
                     J, (r, (pred, aux)), rec_j = jac_at(z)
                     n_grad += 1
+                    if single is None:   # LM compares single runs only (see below)
+                        r, (pred, aux) = self._res(z)
+                        n_fwd += 1
+                    r, pred = single if single is not None else (r, pred)
                 elif (rejected and mode == "ad" and jacobian == "auto" and not updated
                       and not np.array_equal(np.asarray(z), checked_at)):
-                    J, (r, (pred, aux)), rec_j = jac_at(z, J_ad=J)  # the check, again
+                    J, (_, (_, aux)), rec_j = jac_at(z, J_ad=J)  # the check, again
                     n_grad += 1
                 elif updated:
                     rec_j = dict(used="broyden", reason=f"rank-1 update {updated} of the "
@@ -340,6 +345,10 @@ class Fit:
                     break
                 z_new, state, accepted = update(r, J, state, z, self._cost)
                 n_fwd += 1
+                # the accepted trial's single run is the residual at the new point: a batch's
+                # centre run differs from it by float32 reduction order, which on a chaotic
+                # rollout moved the Rondon cost by 0.01 and made LM reject sound trials
+                single = (self._trial[0], self._trial[1]) if bool(accepted) else (r, pred)
                 if bool(accepted) and updated < broyden:
                     # Broyden's update: the secant of the accepted step, J dz = r_new - r
                     r_new, pred_new, aux = self._trial
