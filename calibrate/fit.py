@@ -167,7 +167,7 @@ class Fit:
         """0.5 |r|^2 at a trial point; inf where the rollout went unstable (a flagged evaluation,
         which LM rejects)."""
         r, (pred, aux) = self._res(z)
-        self._trial = (r, pred, aux)   # kept for a Broyden update of the Jacobian
+        self._trial = (r, pred)   # the residual at the new point, once LM accepts it
         return jnp.where(jnp.asarray(aux["unstable"]), jnp.inf, 0.5 * jnp.sum(r * r))
 
     def _jvp(self, z, v):
@@ -201,6 +201,13 @@ class Fit:
         raise FitError(f"the residual Jacobian is unusable (d r / d log p {size} for "
                        f"{', '.join(worst)}): {hint}")
 
+    def _errors(self, zs):
+        """The error (sqrt mean r^2) of each row of zs from one batched rollout; NaN where the
+        member went unstable or gave no finite error."""
+        rb, (_, aux) = self._res_batch(zs)
+        e = np.sqrt(np.mean(np.asarray(rb, float) ** 2, axis=1))
+        return np.where(np.asarray(aux["unstable"], bool) | ~np.isfinite(e), np.nan, e)
+
     # the first guess -----------------------------------------------------------------------
     def global_start(self, n=None, batch=8, log=None):
         """The best point of a coarse grid over the log-bounds: n points per parameter at the
@@ -218,10 +225,7 @@ class Fit:
         for s in range(0, len(pts), batch):
             zs = pts[s:s + batch]
             zs_full = np.concatenate([zs, np.repeat(zs[-1:], batch - len(zs), 0)])  # one shape
-            rb, (_, aux) = self._res_batch(zs_full)
-            e = np.sqrt(np.mean(np.asarray(rb, float) ** 2, axis=1))[:len(zs)]
-            bad = np.asarray(aux["unstable"], bool)[:len(zs)] | ~np.isfinite(e)
-            errs[s:s + len(zs)] = np.where(bad, np.nan, e)
+            errs[s:s + len(zs)] = self._errors(zs_full)[:len(zs)]
             done = time.perf_counter() - t0
             left = done / (s + len(zs)) * (len(pts) - s - len(zs))
             log(f"global start: {s + len(zs)}/{len(pts)} grid points, best error "
@@ -325,7 +329,8 @@ class Fit:
                     if single is None:   # LM compares single runs only (see below)
                         r, (pred, aux) = self._res(z)
                         n_fwd += 1
-                    r, pred = single if single is not None else (r, pred)
+                        single = (r, pred)
+                    r, pred = single
                 elif (rejected and mode == "ad" and jacobian == "auto" and not updated
                       and not np.array_equal(np.asarray(z), checked_at)):
                     J, (_, (_, aux)), rec_j = jac_at(z, J_ad=J)  # the check, again
@@ -348,19 +353,15 @@ class Fit:
                 # the accepted trial's single run is the residual at the new point: a batch's
                 # centre run differs from it by float32 reduction order, which on a chaotic
                 # rollout moved the Rondon cost by 0.01 and made LM reject sound trials
-                single = (self._trial[0], self._trial[1]) if bool(accepted) else (r, pred)
+                single = self._trial if bool(accepted) else (r, pred)
                 if bool(accepted) and updated < broyden:
                     # Broyden's update: the secant of the accepted step, J dz = r_new - r
-                    r_new, pred_new, aux = self._trial
                     dz = z_new - z
-                    J = J + jnp.outer(r_new - r - J @ dz, dz) / (dz @ dz)
+                    J = J + jnp.outer(single[0] - r - J @ dz, dz) / (dz @ dz)
                     updated += 1
-                    r_next = (r_new, pred_new)
                 elif bool(accepted) or updated:
                     # accepted after the updates' quota, or rejected with an updated J: anew
-                    J, updated, r_next = None, 0, None
-                else:
-                    r_next = None
+                    J, updated = None, 0
             else:
                 (cost, (pred, aux)), grad = self._vg(z)
                 self._check(aux, "fit")
@@ -388,8 +389,8 @@ class Fit:
                 f"is {per * (iters - it - 1) / 60:.1f} min away]")
             step = float(jnp.max(jnp.abs(z_new - z)))
             z = z_new
-            if method == "lm" and r_next is not None:
-                r, pred = r_next
+            if method == "lm":
+                r, pred = single
             if accepted and method == "lm":
                 new_cost = float(state.cost)
                 if step < tol:
@@ -457,11 +458,8 @@ class Fit:
         t0 = time.perf_counter()
         for i, p0 in enumerate(g0):
             zs = np.log(np.array([[p0, p1, *c[2:]] for p1 in g1]))
-            rb, (_, aux) = self._res_batch(zs)
-            ei = np.sqrt(np.mean(np.asarray(rb, float) ** 2, axis=1))
-            bad = np.asarray(aux["unstable"], bool) | ~np.isfinite(ei)
-            e[i] = np.where(bad, np.nan, ei)
-            for p1 in g1[bad]:
+            e[i] = self._errors(zs)
+            for p1 in g1[np.isnan(e[i])]:
                 log(f"landscape: no error at {self.names[0]} = {p0:.4g}, {self.names[1]} = "
                     f"{p1:.4g} (the rollout went unstable)")
             done = time.perf_counter() - t0
