@@ -8,6 +8,14 @@ that the host loop (rollout.py) checks after every chunk, then reallocates and r
 
 Positions are shifted by `origin` before they reach jax-md so the cell-list box
 (tank + one support radius of margin on every side) starts at 0.
+
+The rebuild inside the step (`update`) keeps jax-md's cell list (its space partitioning) and
+builds the Dense list from it here (`_rebuild`): the candidates of the 3 x 3 cells around each
+particle, one distance test each, and a compaction straight into the K slots, in jax-md's own
+candidate order, so the list is the same as jax-md's, element for element (tested). jax-md's
+Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
+slices K of them; measured 1.5x faster here (`benchmarks/profile_step.py`). Allocation (host
+side, which sizes K and the cells) stays jax-md's.
 """
 from __future__ import annotations
 
@@ -18,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
+from jax_md.partition import PartitionErrorCode as PEC
 
 
 @functools.lru_cache(maxsize=32)
@@ -63,20 +72,56 @@ class NeighborSearch:
     def update(self, position, nbrs, axis_name=None):
         """Rebuild when some particle moved more than skin/2 since the last build.
 
-        axis_name: the vmap axis of an ensemble. jax-md's per-list `lax.cond` becomes a select
-        under vmap, which rebuilds every step (measured: 2x the cost of a step); here the
-        decision is taken once for the whole batch (any member past skin/2 rebuilds all), so the
-        cond stays a cond."""
+        axis_name: the vmap axis of an ensemble. A per-list `lax.cond` becomes a select under
+        vmap, which rebuilds every step (measured: 2x the cost of a step); here the decision is
+        taken once for the whole batch (any member past skin/2 rebuilds all), so the cond stays
+        a cond."""
         with jax.numpy_rank_promotion("allow"):
             r = self._shift(position)
-            if axis_name is None:
-                return nbrs.update(r)
+            if nbrs.cell_list_fn is None:  # box under 3 cells a side: jax-md's all-pairs build
+                if axis_name is None:
+                    return nbrs.update(r)
+                force = lambda nb: dataclasses.replace(
+                    nb, reference_position=r + 2.0 * self.cutoff).update(r)
+            else:
+                force = lambda nb: self._rebuild(r, nb)
             moved = jnp.max(jnp.sum((r - nbrs.reference_position) ** 2, axis=-1))
-            rebuild = jax.lax.pmax(moved, axis_name) > (0.5 * self.skin) ** 2
-            # A reference position far away makes jax-md's own check pass in every member.
-            force = lambda nb: dataclasses.replace(
-                nb, reference_position=r + 2.0 * self.cutoff).update(r)
-            return jax.lax.cond(rebuild, force, lambda nb: nb, nbrs)
+            if axis_name is not None:
+                moved = jax.lax.pmax(moved, axis_name)
+            return jax.lax.cond(moved > (0.5 * self.skin) ** 2, force, lambda nb: nb, nbrs)
+
+    def _rebuild(self, r, nbrs):
+        """The Dense list of positions r (shifted) at the list's capacity, from jax-md's cell list.
+        Sets the list's overflow bits as jax-md does (cell list full, or a particle with more than
+        K neighbours; its extra neighbours are then dropped)."""
+        n, k = r.shape[0], nbrs.idx.shape[1]
+        cl = nbrs.cell_list_fn.update(r, nbrs.cell_list_capacity)
+        ids, buf = cl.id_buffer, cl.position_buffer  # (ny, nx, cap, 1), (ny, nx, cap, 2)
+        ny, nx, cap = ids.shape[:3]
+        cell = cl.particle_cell_id[:, None, :] + partition._neighboring_cells_arr(2)[None]
+        cell = jnp.mod(cell, jnp.array([nx, ny], jnp.int32))
+        flat = (cell[..., 0] + cell[..., 1] * nx).reshape(-1)  # jax-md's cell hash
+        cand = ids.reshape(-1, cap)[flat].reshape(n, 9 * cap)
+        at = buf.reshape(-1, cap, 2)[flat].reshape(n, 9 * cap, 2)
+        d2 = (r[:, None, 0] - at[..., 0]) ** 2 + (r[:, None, 1] - at[..., 1]) ** 2
+        keep = ((d2 < (self.cutoff + self.skin) ** 2) & (cand < n)
+                & (cand != jnp.arange(n, dtype=cand.dtype)[:, None]))
+        count = _running_count(keep)  # (n, 9 cap): slot + 1 of each kept candidate
+        slot = jnp.where(keep, jnp.minimum(count - 1, k), k)  # k: a dump column, cut below
+        dest = (jnp.arange(n, dtype=jnp.int32)[:, None] * (k + 1) + slot).reshape(-1)
+        idx = jnp.full((n * (k + 1),), n, cand.dtype).at[dest].set(cand.reshape(-1))
+        err = nbrs.error.update(PEC.CELL_LIST_OVERFLOW, cl.did_buffer_overflow)
+        err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k)
+        return dataclasses.replace(nbrs, idx=idx.reshape(n, k + 1)[:, :k], reference_position=r,
+                                   error=err)
+
+
+def _running_count(mask):
+    """Cumulative sum of a (n, m) bool along its rows, as int32: a scan over the m columns
+    (XLA's CPU cumsum of this shape was 3x slower, measured)."""
+    step = lambda c, col: (c + col, c + col)
+    zero = jnp.zeros(mask.shape[0], jnp.int32)
+    return jax.lax.scan(step, zero, mask.T.astype(jnp.int32))[1].T
 
 
 def overflowed(nbrs) -> bool:

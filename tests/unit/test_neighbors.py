@@ -30,3 +30,28 @@ def test_overflow_is_detected_and_reallocation_recovers():
     bigger = s.allocate(jnp.asarray(dense))
     assert not overflowed(bigger)
     assert _pairs(bigger, len(dense)) == brute_force_pairs(dense, 0.06)
+
+
+def test_rebuild_in_the_step_is_jax_mds_list_element_for_element():
+    """update() builds the list itself from jax-md's cell list (faster): after the particles
+    move past the skin it must hold exactly what jax-md's own build holds, in the same slots,
+    and every pair within the cutoff + skin (brute force)."""
+    import dataclasses
+
+    import jax
+
+    rng = np.random.default_rng(2)
+    pos = rng.uniform([0.0, 0.0], [1.0, 0.6], size=(900, 2))
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.04, skin=0.01)
+    nbrs = s.allocate(jnp.asarray(pos), extra_capacity=8)
+    moved = pos + rng.normal(0.0, 0.01, size=pos.shape)
+    ours = jax.jit(s.update)(jnp.asarray(moved), nbrs)
+    r = s._shift(jnp.asarray(moved))
+    with jax.numpy_rank_promotion("allow"):  # jax-md broadcasts implicitly
+        theirs = dataclasses.replace(nbrs, reference_position=r + 1.0).update(r)  # forced
+    assert not overflowed(ours) and not overflowed(theirs)
+    np.testing.assert_array_equal(np.asarray(ours.idx), np.asarray(theirs.idx))
+    np.testing.assert_array_equal(np.asarray(ours.reference_position), np.asarray(r))
+    assert _pairs(ours, len(moved)) == brute_force_pairs(moved, 0.05)
+    still = jax.jit(s.update)(jnp.asarray(moved) + 0.001, ours)  # under skin/2: no rebuild
+    np.testing.assert_array_equal(np.asarray(still.reference_position), np.asarray(r))
