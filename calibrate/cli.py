@@ -1,5 +1,6 @@
 """`sphjax calibrate CASE --data FILE|DATASET [--params k1,k2] [--method lm|adam] [--iters N]
-[--jacobian auto|ad|fd] [--start case|global] [--refine DP] [--loss eq26|lsq] [--lr A]
+[--jacobian auto|ad|fd] [--start case|global] [--refine DP] [--horizon T[,T...]]
+[--loss eq26|lsq] [--lr A]
 [--window T] [--landscape N] [--landscape-factor F] [--bounds KEY=LO:HI ...] [--set k=v ...]
 [--out DIR]`. The choices it makes where no flag is given: calibrate/defaults.py."""
 from __future__ import annotations
@@ -22,13 +23,16 @@ def add_parser(sub):
     c.add_argument("--iters", type=int, default=30,
                    help="iteration cap (LM stops earlier on its own rules)")
     c.add_argument("--jacobian", default="auto", choices=("auto", "ad", "fd"),
-                   help="LM Jacobian: exact (jacfwd), batched central differences, or auto: the "
+                   help="LM Jacobian: exact (jacfwd), batched forward differences, or auto: the "
                    "exact one while it agrees with differences")
     c.add_argument("--start", default="case", choices=("case", "global"),
                    help="start from the case's values, or from the best point of a batched "
                    "coarse grid over the bounds (rough costs)")
     c.add_argument("--refine", type=float, default=None, metavar="DP",
                    help="fit at this coarse dp first, then at the case's dp from its optimum")
+    c.add_argument("--horizon", default=None, metavar="T[,T...]",
+                   help="a curriculum: fit the observations up to T s first (shorter rollouts), "
+                   "then up to each next T, then all of them, each from the last optimum")
     c.add_argument("--loss", default="eq26", choices=("eq26", "lsq"))
     c.add_argument("--lr", type=float, default=0.1, help="Adam step in log-space")
     c.add_argument("--window", type=float, default=None, help="truncate gradients every T s")
@@ -60,6 +64,20 @@ def parse_bounds(specs, names):
             raise CaseError(f"--bounds {spec!r}: expected KEY=LO:HI with 0 < LO < HI") from None
         given[key] = [lo, hi]
     return given
+
+
+def parse_horizon(text, t_last):
+    """--horizon T1,T2,... -> increasing times in (0, t_last), the last observation's time."""
+    if text is None:
+        return []
+    try:
+        ts = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        ts = None
+    if not ts or any(not 0 < t < t_last for t in ts) or any(b <= a for a, b in zip(ts, ts[1:])):
+        raise CaseError(f"--horizon {text!r}: expected increasing times in s, each > 0 and "
+                        f"before the last observation (t = {t_last:g} s)")
+    return ts
 
 
 def check_landscape(n, factor, names):
@@ -104,6 +122,7 @@ def main(args) -> int:
                                 probes=probes.columns(cfg["probes"]))
     else:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
+    horizons = parse_horizon(args.horizon, float(obs.t.max()))
     Fit.check_names(names)   # before the defaults read the case's values
     Fit.check_start(names, [cfg[n] for n in names])
     extra, cap_note = defaults.cap_for(cfg, sets, names)
@@ -123,12 +142,17 @@ def main(args) -> int:
     stages, p_init, t_all, start = [], None, 0.0, None
     levels = ([(f"coarse dp {args.refine:g}", sets + [f"dp={args.refine:g}"])]
               if args.refine is not None else []) + [(f"dp {cfg['dp']:g}", sets)]
-    for k, (label, level_sets) in enumerate(levels):
+    # the horizon curriculum runs on the first level, then each level fits every observation
+    first_label, first_sets = levels[0]
+    levels = [(f"{first_label}, t <= {t:g} s", first_sets, t) for t in horizons] + \
+        [(label, level_sets, None) for label, level_sets in levels]
+    for k, (label, level_sets, horizon) in enumerate(levels):
         level_cfg = case.load(args.case, level_sets) if level_sets is not sets else cfg
-        fit = Fit(level_cfg, obs, names, loss=args.loss, window=args.window, bounds=bounds,
-                  log=log)
+        level_obs = observations.until(obs, horizon) if horizon is not None else obs
+        fit = Fit(level_cfg, level_obs, names, loss=args.loss, window=args.window,
+                  bounds=bounds, log=log)
         log(f"calibrating {', '.join(names)} of {cfg['name']} at {label} "
-            f"({fit.scene.n_fluid} particles, dt {fit.scene.dt:.3g} s) on {len(obs)} "
+            f"({fit.scene.n_fluid} particles, dt {fit.scene.dt:.3g} s) on {len(level_obs)} "
             f"observations, {args.method}, jacobian {args.jacobian}")
         grid_s = 0.0
         if args.start == "global" and k == 0:
@@ -139,7 +163,8 @@ def main(args) -> int:
         res["wall_s"] += grid_s
         t_all += res["wall_s"]
         p_init = res["fitted"]
-        stages.append(dict(label=label, dp=fit.scene.dp, fitted=res["fitted"],
+        stages.append(dict(label=label, dp=fit.scene.dp, horizon=horizon,
+                           observations=len(level_obs), fitted=res["fitted"],
                            error=res["error"], wall_s=res["wall_s"],
                            iterations=len(res["history"])))
     res["defaults"] = chosen

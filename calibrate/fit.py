@@ -1,5 +1,5 @@
 """Fit driver: chosen Params fields (log-space, bounded) fitted to observations by
-Levenberg-Marquardt (residual Jacobian exact, by jax.jacfwd, or by batched central differences,
+Levenberg-Marquardt (residual Jacobian exact, by jax.jacfwd, or by batched forward differences,
 or chosen between them as the fit goes: calibrate/jacobian.py) or Adam (jax.value_and_grad),
 with the Gauss-Newton covariance at the optimum, a global first guess on a vmapped grid
 (`global_start`) and a loss landscape.
@@ -174,14 +174,14 @@ class Fit:
         """(r, J v, (pred, aux)): the exact derivative along one direction v (one tangent)."""
         return self._call("_jvp_fn", lambda o: o[2][1], z, jnp.asarray(v, self.lo.dtype))
 
-    def _jac_fd(self, z, step=jac_mod.FD_STEP, log=None):
-        """Central finite-difference Jacobian in log-space: the 2k + 1 runs as one batched
-        rollout. Returns (J, (r, (pred, aux))) at z, as _jac does."""
+    def _jac_fd(self, z, step=jac_mod.FD_STEP, log=None, central=False):
+        """Finite-difference Jacobian in log-space (forward: k + 1 runs; central: 2k + 1), the
+        runs as one batched rollout. Returns (J, (r, (pred, aux))) at z, as _jac does."""
         t0 = time.perf_counter()
-        zs = jac_mod.stencil(np.asarray(z, float), step)
+        zs = jac_mod.stencil(np.asarray(z, float), step, central)
         rb, (pb, aux) = self._res_batch(zs)
         self._check(aux, "finite-difference Jacobian")
-        r, J = jac_mod.from_stencil(rb, step)
+        r, J = jac_mod.from_stencil(rb, step, central)
         (log or self.log)(f"  finite-difference Jacobian: {len(zs)} runs in one batch, "
                           f"{time.perf_counter() - t0:.0f} s")
         one = lambda a: a[0]  # noqa: E731
@@ -267,7 +267,7 @@ class Fit:
 
     def run(self, *, method="lm", iters=30, p_init=None, lr=0.1, tol=1e-6, ftol=FTOL, log=None,
             jacobian="auto", broyden=BROYDEN):
-        """jacobian (LM only): "ad" (jax.jacfwd through the rollout), "fd" (batched central
+        """jacobian (LM only): "ad" (jax.jacfwd through the rollout), "fd" (batched forward
         differences) or "auto": both at the start, the exact one while they agree, re-checked
         whenever LM rejects a step; once they disagree, differences for the rest of the fit.
         broyden: after each computed Jacobian, up to this many accepted steps update it by
@@ -292,7 +292,7 @@ class Fit:
             raise CaseError(f"--jacobian {jacobian!r}: expected 'auto', 'ad' or 'fd'")
         mode = None if jacobian == "auto" else jacobian
         checked_at = None  # where auto last compared the two Jacobians
-        fd_runs = 2 * z.shape[0] + 1
+        fd_runs = z.shape[0] + 1  # the forward stencil (calibrate/jacobian.py)
 
         def jac_at(z, J_ad=None):
             nonlocal mode, n_fd, checked_at
@@ -448,7 +448,7 @@ class Fit:
         """The error (eq. 26, or the RMS residual for loss='lsq') on an n x n log grid of the
         first two parameters, centre / factor .. centre * factor: one vmapped forward run per
         row of n members (the fit's batched rollout, so a row shares the compiled program of the
-        finite-difference Jacobians when n = 2k + 1), progress after each.
+        finite-difference Jacobians when n = k + 1), progress after each.
         Returns dict(values_0, values_1, error[n][n]) as lists: NaN where a member's rollout
         went unstable or gave no finite error (each is named in the log)."""
         c = np.asarray(centre, float)

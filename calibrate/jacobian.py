@@ -1,9 +1,12 @@
 """Residual Jacobians in log-space, and the test that chooses between them (`--jacobian auto`).
 
 - exact: `jax.jacfwd` through the rollout (one forward-mode pass, k tangents);
-- finite differences: central, over a 5 % step, the 2k + 1 runs of the stencil as ONE batched
-  rollout (`ForwardModel.forward_batch`): on the small calibration cases a Jacobian then costs a
-  few single runs, not 2k + 1 of them.
+- finite differences over a 5 % log-step, the runs of the stencil as ONE batched rollout
+  (`Fit._res_batch`): forward differences in a fit (k + 1 runs: the point and one step up each
+  parameter; their O(step) error, ~2.5 % of a column on a smooth response, is below what LM and
+  the standard errors notice), central ones (2k + 1 runs, O(step^2)) on request. On this CPU a
+  batch of B members costs about B single runs (vmap does not amortise on 2 cores, measured),
+  so the forward stencil makes a Jacobian 4/7 of the central one's cost for three parameters.
 The exact one is used while it agrees with finite differences; a chaotic rollout's exact
 derivative follows its roughness instead of its trend (measured on the Rondon collapse over
 0.7 s: d cost / d log tau_B = +171 by jacfwd, -103 by a 1 % difference, -72 by 10 %), and the
@@ -20,16 +23,19 @@ AGREE_TOL = 0.25  # |J_exact - J_fd| / |J_fd| per parameter column, at most, for
 MAX_SENSITIVITY = 1e6
 
 
-def stencil(z, step: float = FD_STEP) -> np.ndarray:
-    """The 2k + 1 points of a central difference in log-space: z, z + step e_i, z - step e_i."""
+def stencil(z, step: float = FD_STEP, central: bool = False) -> np.ndarray:
+    """The points of a difference in log-space: z and z + step e_i (k + 1 points), and with
+    central also z - step e_i (2k + 1)."""
     z = np.asarray(z, float)
     e = step * np.eye(z.shape[0])
-    return np.concatenate([z[None], z + e, z - e])
+    return np.concatenate([z[None], z + e] + ([z - e] if central else []))
 
 
-def from_stencil(r_batch, step: float = FD_STEP):
-    """(r at z, J) from the residuals (2k + 1, n) at the stencil's points."""
+def from_stencil(r_batch, step: float = FD_STEP, central: bool = False):
+    """(r at z, J) from the residuals (k + 1 or 2k + 1, n) at the stencil's points."""
     r = np.asarray(r_batch)
+    if not central:
+        return r[0], ((r[1:] - r[0]) / step).T
     k = (r.shape[0] - 1) // 2
     return r[0], ((r[1:k + 1] - r[k + 1:]) / (2 * step)).T
 

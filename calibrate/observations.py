@@ -44,6 +44,13 @@ class Observations:
         return len(self.t)
 
 
+def until(obs: Observations, t: float) -> Observations:
+    """The observations at times <= t (a horizon stage of a fit: its rollout ends there)."""
+    keep = obs.t <= t + 1e-9
+    return Observations(tuple(q for q, k in zip(obs.quantity, keep) if k), obs.t[keep],
+                        obs.x[keep], obs.value[keep], obs.weight[keep])
+
+
 def _num(text, row, col, path):  # row: the file's line number
     try:
         v = float(text)

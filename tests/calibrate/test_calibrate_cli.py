@@ -26,6 +26,10 @@ def test_bad_bounds_one_line_error(bounds, message, capsys, tmp_path):
                            "fit (start it with --set beta=...)"),
     (["--landscape", "1"], "error: --landscape 1: expected 0 (none) or a grid of N >= 2"),
     (["--landscape-factor", "1"], "error: --landscape-factor 1: expected a factor > 1"),
+    (["--horizon", "1.5,0.5"], "error: --horizon '1.5,0.5': expected increasing times in s, each "
+                               "> 0 and before the last observation (t = 2 s)"),
+    (["--horizon", "3"], "error: --horizon '3': expected increasing times in s, each > 0 and "
+                         "before the last observation (t = 2 s)"),
 ])
 def test_bad_params_and_landscape_one_line_error(extra, message, capsys, tmp_path):
     out = tmp_path / "fit"

@@ -50,21 +50,25 @@ def test_bad_landscape_one_line_error(capsys, tmp_path):
 
 
 def test_plain_command_with_global_start_and_refine_records_every_choice(tmp_path, capsys):
-    """--start global then LM at a coarse dp, refined at the case's dp: calibration.json keeps
-    the defaults it chose, the grid, both stages and the derivative of every iteration."""
+    """--start global on the first half of the curves (--horizon), LM there, then on all of
+    them at a coarse dp, refined at the case's dp: calibration.json keeps the defaults it chose,
+    the grid, every stage and the derivative of every iteration."""
     sets = ["dp=0.03", "t_end=0.04", f"sediment.mu_max={CAP}"]
     cfg = case.load("lab_gate", sets)
     csv = tmp_path / "obs.csv"
     observations.save(synthetic(cfg, truth=TRUTH, every=0.01), csv)
     out = tmp_path / "fit"
     argv = ["calibrate", "lab_gate", "--data", str(csv), "--start", "global", "--refine", "0.035",
-            "--iters", "1", "--jacobian", "fd", "--out", str(out)]
+            "--horizon", "0.02", "--iters", "1", "--jacobian", "fd", "--out", str(out)]
     for s in sets + [f"{k}={3 * v}" for k, v in TRUTH.items()]:
         argv += ["--set", s]
     assert main(argv) == 0
     res = json.loads((out / "calibration.json").read_text())
     assert res["defaults"][0] == "precision float32" and any("bounds" in d for d in res["defaults"])
-    assert [s["dp"] for s in res["stages"]] == [0.035, 0.03]
+    assert [s["dp"] for s in res["stages"]] == [0.035, 0.035, 0.03]
+    assert [s["horizon"] for s in res["stages"]] == [0.02, None, None]
+    n_obs = [s["observations"] for s in res["stages"]]
+    assert 0 < n_obs[0] < n_obs[1] == n_obs[2] == len(observations.load(csv))
     g = res["global_start"]
     assert len(g["points"]) == 16 and g["error"] == np.nanmin(np.array(g["errors"], float))
     assert res["history"] and all(h["jacobian"]["used"] in ("ad", "fd", "broyden") and

@@ -19,15 +19,30 @@ def small_fit():
     return Fit(cfg, obs, NAMES, bounds=BOUNDS, log=lambda s: None)
 
 
-def test_batched_finite_differences_equal_sequential_runs(small_fit):
+@pytest.mark.parametrize("central", [False, True])
+def test_batched_finite_differences_equal_sequential_runs(small_fit, central):
     fit = small_fit
     z = fit.to_z(2 * np.array(list(TRUTH.values())))
-    J, (r, _) = fit._jac_fd(z)
-    seq = np.array([np.asarray(fit._res(zz)[0]) for zz in jacobian.stencil(np.asarray(z))])
-    r_seq, J_seq = jacobian.from_stencil(seq)
+    J, (r, _) = fit._jac_fd(z, central=central)
+    pts = jacobian.stencil(np.asarray(z), central=central)
+    assert len(pts) == (2 if central else 1) * len(z) + 1
+    seq = np.array([np.asarray(fit._res(zz)[0]) for zz in pts])
+    r_seq, J_seq = jacobian.from_stencil(seq, central=central)
     assert np.abs(J_seq).max() > 1e-3          # the curves do respond to both parameters
     np.testing.assert_allclose(r, r_seq, rtol=1e-4, atol=1e-6)
-    np.testing.assert_allclose(J, J_seq, rtol=1e-3, atol=1e-3 * np.abs(J_seq).max())
+    # float32: a batch member and a single run differ by reduction order (~1e-7 of r), which
+    # a difference over one step (forward) divides by 0.05, over two (central) by 0.1
+    np.testing.assert_allclose(J, J_seq, rtol=1e-3, atol=3e-3 * np.abs(J_seq).max())
+
+
+def test_forward_and_central_differences_agree_on_a_smooth_rollout(small_fit):
+    """The fit's forward stencil (k + 1 runs) is within its O(step) error of the central one."""
+    fit = small_fit
+    z = fit.to_z(2 * np.array(list(TRUTH.values())))
+    J_f, _ = fit._jac_fd(z)
+    J_c, _ = fit._jac_fd(z, central=True)
+    rel = np.linalg.norm(np.asarray(J_f) - J_c, axis=0) / np.linalg.norm(J_c, axis=0)
+    assert np.all(rel < 0.1), rel
 
 
 def test_auto_switches_to_differences_when_the_exact_jacobian_has_the_wrong_sign(small_fit,
