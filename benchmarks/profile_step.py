@@ -7,7 +7,8 @@ Times (medians of 3, each part in its own compiled scan of `--steps` repetitions
   - one rate evaluation with every term of the scene, then with one term switched off at a time
     (the difference is that term's cost) and with all optional terms off;
   - the pair geometry alone (gathers, distances, kernel and its gradient);
-  - one neighbour-list rebuild (forced), and the per-step rebuild check without a rebuild;
+  - one neighbour-list rebuild (forced; sphjax's and jax-md's own), and the per-step rebuild
+    check without a rebuild;
   - rebuilds per step over the whole run of the case (how often the Verlet skin is exhausted).
 Prints JSON lines and a Markdown table; asserts nothing.
 """
@@ -102,7 +103,16 @@ def main():
     kick = 0.51 * scene.skin  # alternate by more than skin/2: every update rebuilds
     upd = jax.jit(lambda pos, nb: jax.lax.scan(
         lambda c, k: (search.update(pos + (k % 2) * kick, c), None), nb, jnp.arange(S))[0])
-    add("neighbour rebuild (forced)", time_call(upd, state.position, nbrs)[1])
+    add("neighbour rebuild (forced)", time_call(upd, state.position, nbrs)[1],
+        "sphjax's build from jax-md's cell list (neighbors.py)")
+
+    def jax_md_build(pos, nb):  # jax-md's own Dense build, for comparison
+        with jax.numpy_rank_promotion("allow"):
+            r = search._shift(pos)
+            return dataclasses.replace(nb, reference_position=r + 2.0 * search.cutoff).update(r)
+    own = jax.jit(lambda pos, nb: jax.lax.scan(
+        lambda c, k: (jax_md_build(pos + (k % 2) * kick, c), None), nb, jnp.arange(S))[0])
+    add("  ... jax-md's own Dense build (forced)", time_call(own, state.position, nbrs)[1])
     chk = jax.jit(lambda pos, nb: jax.lax.scan(
         lambda c, k: (search.update(pos, c), None), nb, jnp.arange(S))[0])
     add("neighbour check, no rebuild", time_call(chk, state.position, nbrs)[1])

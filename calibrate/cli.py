@@ -1,5 +1,5 @@
 """`sphjax calibrate CASE --data FILE|DATASET [--params k1,k2] [--method lm|adam] [--iters N]
-[--jacobian auto|ad|fd] [--start case|global] [--refine DP] [--horizon T[,T...]]
+[--jacobian auto|ad|fd] [--start case|global] [--refine DP|auto|none] [--horizon T[,T...]]
 [--loss eq26|lsq] [--lr A]
 [--window T] [--landscape N] [--landscape-factor F] [--bounds KEY=LO:HI ...] [--set k=v ...]
 [--out DIR]`. The choices it makes where no flag is given: calibrate/defaults.py."""
@@ -28,8 +28,10 @@ def add_parser(sub):
     c.add_argument("--start", default="case", choices=("case", "global"),
                    help="start from the case's values, or from the best point of a batched "
                    "coarse grid over the bounds (rough costs)")
-    c.add_argument("--refine", type=float, default=None, metavar="DP",
-                   help="fit at this coarse dp first, then at the case's dp from its optimum")
+    c.add_argument("--refine", default="auto", metavar="DP|auto|none",
+                   help="fit at this coarse dp first, then at the case's dp from its optimum; "
+                   "auto (default): at sqrt(2) dp when one run at dp is expensive "
+                   "(calibrate/defaults.py)")
     c.add_argument("--horizon", default=None, metavar="T[,T...]",
                    help="a curriculum: fit the observations up to T s first (shorter rollouts), "
                    "then up to each next T, then all of them, each from the last optimum")
@@ -64,6 +66,20 @@ def parse_bounds(specs, names):
             raise CaseError(f"--bounds {spec!r}: expected KEY=LO:HI with 0 < LO < HI") from None
         given[key] = [lo, hi]
     return given
+
+
+def parse_refine(text):
+    """--refine DP|auto|none -> a float dp, "auto" or None."""
+    if text in ("auto", "none"):
+        return None if text == "none" else text
+    try:
+        dp = float(text)
+        if not dp > 0:
+            raise ValueError
+    except ValueError:
+        raise CaseError(f"--refine {text!r}: expected a coarse particle spacing dp > 0, "
+                        f"'auto' or 'none'") from None
+    return dp
 
 
 def parse_horizon(text, t_last):
@@ -113,8 +129,7 @@ def main(args) -> int:
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     bounds = parse_bounds(args.bounds, names)
     check_landscape(args.landscape, args.landscape_factor, names)
-    if args.refine is not None and not args.refine > 0:
-        raise CaseError(f"--refine {args.refine:g}: expected a coarse particle spacing dp > 0")
+    refine = parse_refine(args.refine)
     sets = list(args.set)
     cfg = case.load(args.case, sets)
     if Path(args.data).is_file():
@@ -131,7 +146,11 @@ def main(args) -> int:
         cfg = case.load(args.case, sets)
     law_bounds, bounds_note = defaults.bounds_for(cfg, names, bounds)
     bounds = {**law_bounds, **bounds}
-    chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note) if x]
+    refine_note = None
+    if refine == "auto":
+        refine, refine_note = defaults.refine_for(cfg, float(obs.t.max()))
+    chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note, refine_note)
+                                                  if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
     for warning in case.warnings(cfg):
         log(warning)
@@ -140,8 +159,8 @@ def main(args) -> int:
     out = Path(args.out or f"runs/{cfg['name']}_calibration")
     out.mkdir(parents=True, exist_ok=True)
     stages, p_init, t_all, start = [], None, 0.0, None
-    levels = ([(f"coarse dp {args.refine:g}", sets + [f"dp={args.refine:g}"])]
-              if args.refine is not None else []) + [(f"dp {cfg['dp']:g}", sets)]
+    levels = ([(f"coarse dp {refine:g}", sets + [f"dp={refine:g}"])]
+              if refine is not None else []) + [(f"dp {cfg['dp']:g}", sets)]
     # the horizon curriculum runs on the first level, then each level fits every observation
     first_label, first_sets = levels[0]
     levels = [(f"{first_label}, t <= {t:g} s", first_sets, t) for t in horizons] + \

@@ -15,6 +15,11 @@ Each choice is printed at the start of the fit and kept in calibration.json (`de
   of suspensions), a viscosity (K, mu_B) a factor 10 either side of the start and below half
   the cap, a yield stress a factor 100 either side (the least known a priori), anything else a
   factor 100 (Fit's default).
+- multi-fidelity (`--refine auto`): when one run at the case's dp costs more than REFINE_ABOVE
+  particle-steps (~10 s here), a first stage at sqrt(2) dp (half the particles, 0.7x the steps:
+  about a third of the cost) and the fine fit from its optimum. Measured on Birnbaum at dp
+  0.006 (BENCHMARKS.md): the fine fit alone from the case's start ran into the yield-stress
+  bound (4.0 % after 15 min); from the coarse optimum it reached 2.0 % within 12 min in all.
 """
 from __future__ import annotations
 
@@ -23,6 +28,7 @@ import math
 from sphjax import case, integrate
 
 CAP_OVER = 10.0
+REFINE_ABOVE = 1e7  # particle-steps of one run at the case's dp, above which --refine auto refines
 VISCOSITY = {"hbp": "sediment.K", "bingham": "sediment.mu_B", "bingham_cross": "sediment.mu_B",
              "cross": "sediment.mu_B", "newtonian": "sediment.mu_B"}
 
@@ -69,3 +75,15 @@ def bounds_for(cfg, names, given):
             out[n] = [v / 100, 100 * v]
     note = ", ".join(f"{n} {lo:.3g}..{hi:.3g}" for n, (lo, hi) in out.items())
     return out, (f"bounds {note}" if note else None)
+
+
+def refine_for(cfg, t_last):
+    """(coarse dp or None, note) for --refine auto: t_last, the last observation's time (a run's
+    length in the fit)."""
+    scene, _, _ = case.build(cfg)
+    cost = scene.n_fluid * t_last / scene.dt
+    if cost <= REFINE_ABOVE:
+        return None, None
+    coarse = float(f"{cfg['dp'] * math.sqrt(2):.3g}")
+    return coarse, (f"a coarse stage at dp {coarse:g} first (one run at dp {cfg['dp']:g} is "
+                    f"{cost:.2g} particle-steps > {REFINE_ABOVE:.0e}; --refine none skips it)")

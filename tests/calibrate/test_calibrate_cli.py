@@ -28,6 +28,8 @@ def test_bad_bounds_one_line_error(bounds, message, capsys, tmp_path):
     (["--landscape-factor", "1"], "error: --landscape-factor 1: expected a factor > 1"),
     (["--horizon", "1.5,0.5"], "error: --horizon '1.5,0.5': expected increasing times in s, each "
                                "> 0 and before the last observation (t = 2 s)"),
+    (["--refine", "fine"], "error: --refine 'fine': expected a coarse particle spacing dp > 0, "
+                           "'auto' or 'none'"),
     (["--horizon", "3"], "error: --horizon '3': expected increasing times in s, each > 0 and "
                          "before the last observation (t = 2 s)"),
 ])
