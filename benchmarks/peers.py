@@ -45,7 +45,11 @@ from peer_pysph import ensure_pysph, front_pysph, run_pysph
 
 
 SPHJAX_MODES = {"sphjax": ['integrator="predictor_corrector"', 'physics.density_diffusion="none"'],
-                "sphjax-verlet": ['integrator="verlet"', 'physics.density_diffusion="none"']}
+                "sphjax-verlet": ['integrator="verlet"', 'physics.density_diffusion="none"'],
+                # twice the paper's step (cfl 0.5 instead of 0.25): the front and Table 6 errors
+                # unchanged at dp 0.04 (benchmarks/pareto.py --cfl, BENCHMARKS.md); 0.75 blows up
+                "sphjax-verlet-cfl0.5": ['integrator="verlet"', 'physics.density_diffusion="none"',
+                                         "cfl=0.5"]}
 
 
 def run_sphjax(t_end, dx, out, output_interval, *extra):
@@ -115,12 +119,11 @@ def main():
 
     # sphjax: the paper's predictor-corrector without density diffusion (the shipped dam_break
     # uses Verlet + Fourtakas); sphjax-verlet: the same physics with the one-evaluation step
-    runners = {"sphjax": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_run", min(0.05, a.t_end / 2),
-                                            *SPHJAX_MODES["sphjax"]),
-               "sphjax-verlet": lambda: run_sphjax(a.t_end, a.dx, PEERS / "sphjax_verlet_run",
-                                                   min(0.05, a.t_end / 2), *SPHJAX_MODES["sphjax-verlet"]),
-               "JAX-SPH": lambda: run_jaxsph(a.t_end, a.dx),
-               "PySPH": lambda: run_pysph(a.t_end, a.dx)}
+    runners = {mode: (lambda mode=mode: run_sphjax(
+        a.t_end, a.dx, PEERS / (mode.replace("-", "_").replace(".", "") + "_run"),
+        min(0.05, a.t_end / 2), *SPHJAX_MODES[mode])) for mode in SPHJAX_MODES}
+    runners.update({"JAX-SPH": lambda: run_jaxsph(a.t_end, a.dx),
+                    "PySPH": lambda: run_pysph(a.t_end, a.dx)})
     codes = [c for c in runners if c not in errors and c in wanted]
     results = {c: [] for c in codes}
     loads = []

@@ -1,6 +1,9 @@
 """Where a step's time goes: the dam-break step split into its parts, per particle.
 
-    python benchmarks/profile_step.py [--case dam_break] [--dp 0.02] [--steps 200]
+    python benchmarks/profile_step.py [--case dam_break] [--dp 0.02] [--steps 200] [--from-time T]
+
+--from-time T profiles the flow at t = T (run there first, the list allocated for that state)
+instead of at rest: a developed flow rebuilds more often and fills its cells unevenly.
 
 Times (medians of 3, each part in its own compiled scan of `--steps` repetitions):
   - the whole step (predictor-corrector: two rate evaluations + neighbour update check);
@@ -36,6 +39,7 @@ def rebuild_rate(scene, particles, params):
     search = neighbor_search(scene)
     state = rollout.initial_state(scene, particles)
     nbrs = search.allocate(state.position)
+    state = step.prime(state, params, nbrs)  # a one-evaluation scheme carries its rates
 
     @jax.jit
     def chunk(st, nb):
@@ -59,12 +63,20 @@ def main():
     ap.add_argument("--dp", type=float, default=0.02)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--set", action="append", default=[], help="case overrides, KEY=VALUE")
+    ap.add_argument("--from-time", type=float, default=0.0)
     a = ap.parse_args()
     scene, particles, params = case.build(case.load(a.case, [f"dp={a.dp}", *a.set]))
     nf, S = scene.n_fluid, a.steps
     state = rollout.initial_state(scene, particles)
     search = neighbor_search(scene)
     nbrs = search.allocate(state.position)
+    if a.from_time > 0:
+        step = make_step(scene, particles)
+        n = int(round(a.from_time / scene.dt))
+        state, _, _ = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, n)[0])(
+            state, params, nbrs)
+        nbrs = search.allocate(state.position)
+        state = state.replace(rates=None)  # primed again from this state
     rows = []
 
     def add(part, t, note=""):
@@ -75,7 +87,7 @@ def main():
 
     step = make_step(scene, particles)
     run = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, S)[0])
-    add("whole step (from rest)", time_call(run, state, params, nbrs)[1])
+    add(f"whole step (from t = {a.from_time:g} s)", time_call(run, state, params, nbrs)[1])
 
     y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
 
