@@ -45,11 +45,9 @@ from peer_pysph import ensure_pysph, front_pysph, run_pysph
 
 
 SPHJAX_MODES = {"sphjax": ['integrator="predictor_corrector"', 'physics.density_diffusion="none"'],
-                "sphjax-verlet": ['integrator="verlet"', 'physics.density_diffusion="none"'],
-                # twice the paper's step (cfl 0.5 instead of 0.25): the front and Table 6 errors
-                # unchanged at dp 0.04 (benchmarks/pareto.py --cfl, BENCHMARKS.md); 0.75 blows up
-                "sphjax-verlet-cfl0.5": ['integrator="verlet"', 'physics.density_diffusion="none"',
-                                         "cfl=0.5"]}
+                "sphjax-verlet": ['integrator="verlet"', 'physics.density_diffusion="none"']}
+# (A "cfl=0.5" Verlet mode was tried on 2026-12-17: without density diffusion it blows up at
+# dp 0.02, step 266, t = 0.051 s; BENCHMARKS.md, "The step size each scheme stands".)
 
 
 def run_sphjax(t_end, dx, out, output_interval, *extra):
