@@ -118,7 +118,7 @@ def main():
     # sphjax: the paper's predictor-corrector without density diffusion (the shipped dam_break
     # uses Verlet + Fourtakas); sphjax-verlet: the same physics with the one-evaluation step
     runners = {mode: (lambda mode=mode: run_sphjax(
-        a.t_end, a.dx, PEERS / (mode.replace("-", "_").replace(".", "") + "_run"),
+        a.t_end, a.dx, PEERS / (mode.replace("-", "_") + "_run"),
         min(0.05, a.t_end / 2), *SPHJAX_MODES[mode])) for mode in SPHJAX_MODES}
     runners.update({"JAX-SPH": lambda: run_jaxsph(a.t_end, a.dx),
                     "PySPH": lambda: run_pysph(a.t_end, a.dx)})

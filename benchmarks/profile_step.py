@@ -118,12 +118,9 @@ def main():
     add("neighbour rebuild (forced)", time_call(upd, state.position, nbrs)[1],
         "sphjax's build from jax-md's cell list (neighbors.py)")
 
-    def jax_md_build(pos, nb):  # jax-md's own Dense build, for comparison
-        with jax.numpy_rank_promotion("allow"):
-            r = search._shift(pos)
-            return dataclasses.replace(nb, reference_position=r + 2.0 * search.cutoff).update(r)
-    own = jax.jit(lambda pos, nb: jax.lax.scan(
-        lambda c, k: (jax_md_build(pos + (k % 2) * kick, c), None), nb, jnp.arange(S))[0])
+    own = jax.jit(lambda pos, nb: jax.lax.scan(  # jax-md's own Dense build, for comparison
+        lambda c, k: (search.jax_md_rebuild(search._shift(pos + (k % 2) * kick), c), None), nb,
+        jnp.arange(S))[0])
     add("  ... jax-md's own Dense build (forced)", time_call(own, state.position, nbrs)[1])
     chk = jax.jit(lambda pos, nb: jax.lax.scan(
         lambda c, k: (search.update(pos, c), None), nb, jnp.arange(S))[0])

@@ -137,7 +137,8 @@ def main(args) -> int:
                                 probes=probes.columns(cfg["probes"]))
     else:
         obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
-    horizons = parse_horizon(args.horizon, float(obs.t.max()))
+    t_last = float(obs.t.max())  # a fit's runs end at the last observation
+    horizons = parse_horizon(args.horizon, t_last)
     Fit.check_names(names)   # before the defaults read the case's values
     Fit.check_start(names, [cfg[n] for n in names])
     extra, cap_note = defaults.cap_for(cfg, sets, names)
@@ -148,7 +149,7 @@ def main(args) -> int:
     bounds = {**law_bounds, **bounds}
     refine_note = None
     if refine == "auto":
-        refine, refine_note = defaults.refine_for(cfg, float(obs.t.max()))
+        refine, refine_note = defaults.refine_for(cfg, t_last)
     chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note, refine_note)
                                                   if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))

@@ -19,7 +19,7 @@ Each choice is printed at the start of the fit and kept in calibration.json (`de
   particle-steps (~10 s here), a first stage at sqrt(2) dp (half the particles, 0.7x the steps:
   about a third of the cost) and the fine fit from its optimum. Measured on Birnbaum at dp
   0.006 (BENCHMARKS.md): the fine fit alone from the case's start ran into the yield-stress
-  bound (4.0 % after 15 min); from the coarse optimum it reached 2.0 % within 12 min in all.
+  bound (4.0 % after 15 min); from the coarse optimum it ended at 1.95 % in 17.6 min in all.
 """
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ builds the Dense list from it here (`_rebuild`): the candidates of the 3 x 3 cel
 particle, one distance test each, and a compaction straight into the K slots, in jax-md's own
 candidate order, so the list is the same as jax-md's, element for element (tested). jax-md's
 Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
-slices K of them; measured 1.5x faster here (`benchmarks/profile_step.py`). Allocation (host
+slices K of them; measured 1.3-1.5x faster here (`benchmarks/profile_step.py`). Allocation (host
 side, which sizes K and the cells) stays jax-md's.
 """
 from __future__ import annotations
@@ -78,17 +78,21 @@ class NeighborSearch:
         a cond."""
         with jax.numpy_rank_promotion("allow"):
             r = self._shift(position)
-            if nbrs.cell_list_fn is None:  # box under 3 cells a side: jax-md's all-pairs build
-                if axis_name is None:
-                    return nbrs.update(r)
-                force = lambda nb: dataclasses.replace(
-                    nb, reference_position=r + 2.0 * self.cutoff).update(r)
-            else:
-                force = lambda nb: self._rebuild(r, nb)
+            # a box under 3 cells a side has no cell list: jax-md's all-pairs build
+            build = self._rebuild if nbrs.cell_list_fn is not None else self.jax_md_rebuild
             moved = jnp.max(jnp.sum((r - nbrs.reference_position) ** 2, axis=-1))
             if axis_name is not None:
                 moved = jax.lax.pmax(moved, axis_name)
-            return jax.lax.cond(moved > (0.5 * self.skin) ** 2, force, lambda nb: nb, nbrs)
+            return jax.lax.cond(moved > (0.5 * self.skin) ** 2, lambda nb: build(r, nb),
+                                lambda nb: nb, nbrs)
+
+    def jax_md_rebuild(self, r, nbrs):
+        """jax-md's own Dense build of positions r (shifted), forced (a reference position far
+        away fails its skin test): the fallback without a cell list, and the benchmarks'
+        comparison."""
+        with jax.numpy_rank_promotion("allow"):
+            return dataclasses.replace(
+                nbrs, reference_position=r + 2.0 * self.cutoff).update(r)
 
     def _rebuild(self, r, nbrs):
         """The Dense list of positions r (shifted) at the list's capacity, from jax-md's cell list.

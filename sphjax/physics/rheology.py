@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-
 LAWS = ("newtonian", "bingham", "cross", "bingham_cross", "hbp")
 GDOT_FLOOR = 1e-6  # 1/s: keeps gdot^(n-1) finite for shear-thinning HB at rest
 
