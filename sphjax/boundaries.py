@@ -7,8 +7,9 @@ x = |r_ib . t_b| the tangential separation, dp the boundary spacing:
   R(y) = A (1 - q) / sqrt(q), q = y / dp, for q < 1, else 0.
 q is floored at Q_MIN, so a particle that reaches (or crosses) the wall line is pushed back
 into the fluid with the largest force rather than released or sent to infinity. P is taken by a
-series (`partition`) and R with a reciprocal square root: both are evaluated on every
-neighbour slot, and a cos there cost ~7 % of the dam break's step.
+series (`partition`) and R with a reciprocal square root (a cos cost ~7 % of the dam break's
+step when it was evaluated on every neighbour slot; the wall terms now run over the wall rows'
+boundary neighbours only, neighbors.Neighbors).
 """
 from __future__ import annotations
 

@@ -16,6 +16,13 @@ candidate order, so the list is the same as jax-md's, element for element (teste
 Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
 slices K of them; measured 1.3-1.5x faster here (`benchmarks/profile_step.py`). Allocation (host
 side, which sizes K and the cells) stays jax-md's.
+
+With `n_fluid` set, each build also lists the wall rows (`Neighbors.wall_rows`): the fluid rows
+that hold a boundary neighbour, 6-15 % of them in a dam break. The wall terms (repulsion, the
+walls' pressure, continuity and friction) are summed over those rows only (step.make_rates):
+every other row has no boundary neighbour in its list, so its wall terms are exactly zero; on
+the dam break at dp 0.02 this is ~1.2x per step. The rows have their own capacity (sized at
+allocation with headroom), and outgrowing it sets the list's overflow bit like a full row.
 """
 from __future__ import annotations
 
@@ -25,7 +32,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition, space
+from jax_md import dataclasses as jax_md_dataclasses, partition, space
 from jax_md.partition import PartitionErrorCode as PEC
 
 
@@ -40,6 +47,19 @@ def _neighbor_fn(box, cutoff, skin, capacity_multiplier):
                                    format=partition.Dense)
 
 
+@jax_md_dataclasses.dataclass
+class Neighbors(partition.NeighborList):
+    """jax-md's NeighborList plus wall_rows (W,) int32: the fluid rows (< n_fluid) whose list
+    holds a boundary neighbour, in order, padded with N (no row), and wall_idx (W, S) int32,
+    the boundary neighbours of each (N in empty slots); both None without n_fluid."""
+
+    wall_rows: jax.Array | None = None
+    wall_idx: jax.Array | None = None  # (W, S): each wall row's boundary neighbours, N = empty
+
+
+WALL_ROW_HEADROOM = 1.5  # x the wall rows at allocation, + 64, + 16 per extra slot asked for
+
+
 @dataclasses.dataclass(frozen=True)
 class NeighborSearch:
     """allocate(R, extra) on the host; update(R, nbrs) inside jit."""
@@ -49,6 +69,7 @@ class NeighborSearch:
     cutoff: float
     skin: float
     capacity_multiplier: float = 1.25
+    n_fluid: int = 0  # > 0: list the wall rows (Neighbors.wall_rows) at every build
 
     def _fn(self):
         return _neighbor_fn(tuple(self.box), self.cutoff, self.skin, self.capacity_multiplier)
@@ -67,7 +88,40 @@ class NeighborSearch:
         extra = int(extra_capacity) + (-(k + extra_capacity)) % 8
         if extra:
             nbrs = self._fn().allocate(self._shift(position), extra_capacity=extra)
-        return nbrs
+        nbrs = Neighbors(**_base_fields(nbrs))
+        n = nbrs.idx.shape[0]
+        if not 0 < self.n_fluid < n:
+            return nbrs
+        j = np.asarray(nbrs.idx[:self.n_fluid])
+        walls = np.sum((j >= self.n_fluid) & (j < n), axis=1)
+        w = WALL_ROW_HEADROOM * np.count_nonzero(walls) + 64 + 16 * int(extra_capacity)
+        width = min(self.n_fluid, 64 * int(np.ceil(w / 64)))
+        slots = min(j.shape[1], 4 * int(np.ceil((walls.max() + 2 + int(extra_capacity)) / 4)))
+        return self._with_wall_rows(nbrs, width, slots)
+
+    def _with_wall_rows(self, nbrs, width: int, slots: int):
+        """nbrs (a jax-md list of this search) as Neighbors with its wall rows: `width` rows of
+        `slots` boundary neighbours each. More such rows, or more boundary neighbours in one,
+        set the neighbour-overflow bit (the extra ones are dropped)."""
+        n, nf = nbrs.idx.shape[0], self.n_fluid
+        j = nbrs.idx[:nf]
+        has = jnp.any((j >= nf) & (j < n), axis=1)
+        count = jnp.cumsum(has.astype(jnp.int32))
+        dest = jnp.where(has, jnp.minimum(count - 1, width), width)  # width: a dump slot
+        rows = jnp.full((width + 1,), n, jnp.int32).at[dest].set(
+            jnp.arange(nf, dtype=jnp.int32))[:width]
+        jw = nbrs.idx[jnp.minimum(rows, n - 1)]  # (width, K), compacted to the boundary ones
+        keep = (jw >= nf) & (jw < n) & (rows < n)[:, None]
+        slot = _running_count(keep)
+        col = jnp.where(keep, jnp.minimum(slot - 1, slots), slots)
+        dest = (jnp.arange(width, dtype=jnp.int32)[:, None] * (slots + 1) + col).reshape(-1)
+        wall_idx = jnp.full((width * (slots + 1),), n, jw.dtype).at[dest].set(jw.reshape(-1))
+        over = count[-1] > width
+        if slot.shape[1]:  # (a list of 0 slots has no row to overflow)
+            over = over | (jnp.max(slot[:, -1]) > slots)
+        err = nbrs.error.update(PEC.NEIGHBOR_LIST_OVERFLOW, over)
+        return Neighbors(**dict(_base_fields(nbrs), error=err), wall_rows=rows,
+                         wall_idx=wall_idx.reshape(width, slots + 1)[:, :slots])
 
     def update(self, position, nbrs, axis_name=None):
         """Rebuild when some particle moved more than skin/2 since the last build.
@@ -80,6 +134,11 @@ class NeighborSearch:
             r = self._shift(position)
             # a box under 3 cells a side has no cell list: jax-md's all-pairs build
             build = self._rebuild if nbrs.cell_list_fn is not None else self.jax_md_rebuild
+            shape, plain = getattr(nbrs, "wall_idx", None), build
+            if shape is not None:
+                build = lambda r, nb: self._with_wall_rows(plain(r, nb), *shape.shape)
+            else:  # the same pytree from both branches of the cond
+                build = lambda r, nb: Neighbors(**_base_fields(plain(r, nb)))
             moved = jnp.max(jnp.sum((r - nbrs.reference_position) ** 2, axis=-1))
             if axis_name is not None:
                 moved = jax.lax.pmax(moved, axis_name)
@@ -90,9 +149,10 @@ class NeighborSearch:
         """jax-md's own Dense build of positions r (shifted), forced (a reference position far
         away fails its skin test): the fallback without a cell list, and the benchmarks'
         comparison."""
+        plain = partition.NeighborList(**_base_fields(nbrs))  # the type jax-md's cond returns
         with jax.numpy_rank_promotion("allow"):
-            return dataclasses.replace(
-                nbrs, reference_position=r + 2.0 * self.cutoff).update(r)
+            return Neighbors(**_base_fields(dataclasses.replace(
+                plain, reference_position=r + 2.0 * self.cutoff).update(r)))
 
     def _rebuild(self, r, nbrs):
         """The Dense list of positions r (shifted) at the list's capacity, from jax-md's cell list.
@@ -118,6 +178,11 @@ class NeighborSearch:
         err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k)
         return dataclasses.replace(nbrs, idx=idx.reshape(n, k + 1)[:, :k], reference_position=r,
                                    error=err)
+
+
+def _base_fields(nbrs) -> dict:
+    """The fields of jax-md's NeighborList of nbrs (a NeighborList or a Neighbors)."""
+    return {f.name: getattr(nbrs, f.name) for f in dataclasses.fields(partition.NeighborList)}
 
 
 def _running_count(mask):

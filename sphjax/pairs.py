@@ -2,7 +2,8 @@
 reduction over the neighbour slots that turns the terms' pair expressions into rates.
 
 Every array is (Nf, K), one row per fluid particle (fluid particles come first in every array),
-one column per slot of the neighbour list, components kept apart (x and y are separate arrays,
+one column per slot of the neighbour list (the wall pass's, `build_wall`: (W, S), a row per
+fluid particle near a wall, a column per boundary neighbour), components kept apart (x and y are separate arrays,
 "structure of arrays"): XLA then compiles the whole pass into elementwise loops plus one
 reduction, where (Nf, K, 2) arrays cost a reduction over the size-2 axis for every dot product.
 
@@ -15,6 +16,7 @@ reduction, where (Nf, K, 2) arrays cost a reduction over the size-2 axis for eve
   f      F_ij = (dW/dr)/r on fluid pairs, else 0, 1/m^4: grad_i W_ij = r_ij F_ij
   f_wall F_ib on boundary neighbours within the support, else 0, 1/m^4
   vx, vy v_ij = v_i - v_j, m/s
+  rows   None, or (for the wall pass, `build_wall`) the fluid row of each of the (W, S) rows
 
 A term returns its pair expression: a (Nf, K) array for a scalar rate (density), a pair
 (x, y) of them for a vector rate (acceleration). `reduce_slots` sums any number of them over the
@@ -45,6 +47,7 @@ class Pairs:
     f_wall: jax.Array
     vx: jax.Array
     vy: jax.Array
+    rows: jax.Array | None = None
 
     def gather(self, a):
         """a (N,) per particle -> (Nf, K), the neighbour's value in each slot; a scalar (a value
@@ -53,6 +56,8 @@ class Pairs:
 
     def own(self, a):
         """a (N,) per particle -> (Nf, 1), the row's own value, broadcast against the slots."""
+        if self.rows is not None:
+            return a[self.rows][:, None]
         return a[:self.j.shape[0], None]
 
 
@@ -82,6 +87,26 @@ def build(position, velocity, idx, *, n_fluid: int, h: float) -> Pairs:
                  w=jnp.where(fluid, kernels.w(q, h), 0.0), f=jnp.where(fluid, f, 0.0),
                  f_wall=jnp.where(wall & inside, f, 0.0),
                  vx=u[:n_fluid, None] - u[jc], vy=v[:n_fluid, None] - v[jc])
+
+
+def build_wall(position, velocity, wall_idx, rows, *, n_fluid: int, h: float) -> Pairs:
+    """Pairs of the fluid rows `rows` (W,) with their boundary neighbours `wall_idx` (W, S)
+    (neighbors.Neighbors): the wall terms' pass (fluid is all false; a padding row or slot,
+    index N, is masked out). `own` reads the rows' values."""
+    n = position.shape[0]
+    wall = wall_idx < n
+    jc = jnp.where(wall, wall_idx, 0)
+    own = jnp.minimum(rows, n - 1)
+    x, y = position[:, 0], position[:, 1]
+    rx = x[own, None] - x[jc]
+    ry = y[own, None] - y[jc]
+    r2 = rx * rx + ry * ry
+    q = safe_norm(r2) / h
+    f = jnp.where(wall & (q < kernels.SUPPORT), kernels.f_over_r(q, h), 0.0)
+    u, v = velocity[:, 0], velocity[:, 1]
+    zero = jnp.zeros_like(r2)
+    return Pairs(j=jc, fluid=jnp.zeros_like(wall), wall=wall, rx=rx, ry=ry, r2=r2, w=zero, f=zero,
+                 f_wall=f, vx=u[own, None] - u[jc], vy=v[own, None] - v[jc], rows=own)
 
 
 def reduce_slots(*exprs):

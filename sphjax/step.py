@@ -22,7 +22,8 @@ PRESSURE = {"eq6": pressure.single_phase, "eq7": pressure.two_phase}
 
 def neighbor_search(scene) -> NeighborSearch:
     return NeighborSearch(origin=scene.origin, box=scene.box, cutoff=scene.cutoff,
-                          skin=scene.skin, capacity_multiplier=scene.capacity_multiplier)
+                          skin=scene.skin, capacity_multiplier=scene.capacity_multiplier,
+                          n_fluid=scene.n_fluid)
 
 
 def make_boundary_motion(scene, particles):
@@ -49,13 +50,17 @@ def _shared(a):
 
 
 def make_rates(scene, particles, boundary_motion=None):
-    """rates(y, t, params, idx) for y = (position, velocity, density) of the fluid
-    rows -> ((dr/dt, dv/dt, drho/dt), aux).
+    """rates(y, t, params, idx, wall_rows=None, wall_idx=None) for y = (position, velocity,
+    density) of the fluid rows -> ((dr/dt, dv/dt, drho/dt), aux). idx: the Dense list (N, K);
+    wall_rows, wall_idx: the list's `neighbors.Neighbors` wall lists, the rows that hold a
+    boundary neighbour and those neighbours (None: the wall terms are summed over every row's
+    slots instead, the same rates to round-off at ~1.2x the cost).
 
-    Every term of the scene contributes its pair expression and all of them are summed over the
-    neighbour slots in one pass (`pairs.reduce_slots`); the velocity gradient of the rheology
-    and the boundary pressure need their own passes first. boundary_motion: the scene's `make_boundary_motion`
-    (built here when not given)."""
+    Every fluid-pair term contributes its pair expression and all of them are summed over the
+    neighbour slots in one pass (`pairs.reduce_slots`); the wall terms (repulsion, the walls'
+    pressure, continuity and friction) in a pass over the wall rows, added to theirs. The
+    velocity gradient of the rheology and the boundary pressure need their own passes first.
+    boundary_motion: the scene's `make_boundary_motion` (built here when not given)."""
     nf, h, dp = scene.n_fluid, scene.h, scene.dp
     dtype = jnp.dtype(scene.precision)
     # A value every particle shares (one phase, one dp) is kept as a scalar: no pair term gathers
@@ -73,7 +78,7 @@ def make_rates(scene, particles, boundary_motion=None):
     press = PRESSURE[scene.pressure]
     diffusion = scene.density_diffusion != "none"
 
-    def rates(y, t, params, idx):
+    def rates(y, t, params, idx, wall_rows=None, wall_idx=None):
         pos_f, vel_f, rho_f = y
         wall_pos, wall_vel = boundary_motion(t, params)
         pos = jnp.concatenate([pos_f, wall_pos])
@@ -107,16 +112,27 @@ def make_rates(scene, particles, boundary_motion=None):
             with jax.named_scope("density_diffusion"):
                 diffused = density_diffusion.diffusion(scene.density_diffusion, pr, f, params, nf,
                                                        h, rho0=rho0, same_phase=same)
+        def wall_terms(pw):  # the boundary neighbours' pair expressions: (acc, drho)
+            return (pairs_mod.add(
+                        boundaries.repulsion(pw, normal, params, dp, two_sided=two_sided),
+                        boundaries.wall_support(pw, f, nf) if walls else None,
+                        boundaries.wall_friction(pw, f, nf, h) if walls and lam else None),
+                    boundaries.wall_continuity(pw, f) if walls else None)
+
+        # on every row's slots without wall rows; else a pass of their own (below)
+        wall_acc, wall_drho = wall_terms(pr) if wall_rows is None else (None, None)
         acc, drho, corr = pairs_mod.reduce_slots(
             pairs_mod.add(press(pr, f, pi, nf, c0=params.c0),
-                          viscosity.laminar(pr, f, nf, h) if lam else None,
-                          boundaries.repulsion(pr, normal, params, dp, two_sided=two_sided),
-                          boundaries.wall_support(pr, f, nf) if walls else None,
-                          boundaries.wall_friction(pr, f, nf, h) if walls and lam else None),
-            pairs_mod.add(cont(pr, f, nf),
-                          boundaries.wall_continuity(pr, f) if walls else None,
-                          diffused if diffusion else None),
+                          viscosity.laminar(pr, f, nf, h) if lam else None, wall_acc),
+            pairs_mod.add(cont(pr, f, nf), wall_drho, diffused if diffusion else None),
             xsph.correction(pr, f, params, nf) if scene.xsph else None)
+        if wall_rows is not None:
+            with jax.named_scope("walls"):
+                pw = pairs_mod.build_wall(pos, vel, wall_idx, wall_rows, n_fluid=nf, h=h)
+                wall_acc, wall_drho = pairs_mod.reduce_slots(*wall_terms(pw))
+            acc = tuple(a.at[wall_rows].add(b, mode="drop") for a, b in zip(acc, wall_acc))
+            if wall_drho is not None:
+                drho = drho.at[wall_rows].add(wall_drho, mode="drop")
         acc = jnp.stack([acc[0], acc[1] - params.gravity], axis=-1)
         drdt = vel_f + jnp.stack(corr, axis=-1) if scene.xsph else vel_f
         max_m = jnp.max(jnp.abs(m), initial=0.0)
@@ -161,7 +177,7 @@ def make_step(scene, particles, *, axis_name=None):
         nbrs = search.update(state.position, nbrs, axis_name)
         active = state.active
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
-        f = lambda yy, t: rates(yy, t, params, nbrs.idx)
+        f = lambda yy, t: rates(yy, t, params, nbrs.idx, *_wall_lists(nbrs))
         if scene.integrator == "verlet":
             y, k, aux = integrate.velocity_verlet(f, y, state.rates, state.time, dt)
         else:
@@ -203,11 +219,16 @@ def make_step(scene, particles, *, axis_name=None):
             return state
         nbrs = search.update(state.position, nbrs)  # the list of these positions
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
-        k, _ = rates(y, state.time, params, nbrs.idx)
+        k, _ = rates(y, state.time, params, nbrs.idx, *_wall_lists(nbrs))
         return state.replace(rates=k)
 
     step.prime = prime
     return step
+
+
+def _wall_lists(nbrs):
+    """(wall_rows, wall_idx) of a neighbors.Neighbors, (None, None) for a plain jax-md list."""
+    return getattr(nbrs, "wall_rows", None), getattr(nbrs, "wall_idx", None)
 
 
 def parking_positions(scene):

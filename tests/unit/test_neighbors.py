@@ -36,8 +36,6 @@ def test_rebuild_in_the_step_is_jax_mds_list_element_for_element():
     """update() builds the list itself from jax-md's cell list (faster): after the particles
     move past the skin it must hold exactly what jax-md's own build holds, in the same slots,
     and every pair within the cutoff + skin (brute force)."""
-    import dataclasses
-
     import jax
 
     rng = np.random.default_rng(2)
@@ -47,11 +45,47 @@ def test_rebuild_in_the_step_is_jax_mds_list_element_for_element():
     moved = pos + rng.normal(0.0, 0.01, size=pos.shape)
     ours = jax.jit(s.update)(jnp.asarray(moved), nbrs)
     r = s._shift(jnp.asarray(moved))
-    with jax.numpy_rank_promotion("allow"):  # jax-md broadcasts implicitly
-        theirs = dataclasses.replace(nbrs, reference_position=r + 1.0).update(r)  # forced
+    theirs = s.jax_md_rebuild(r, nbrs)  # jax-md's own build, forced
     assert not overflowed(ours) and not overflowed(theirs)
     np.testing.assert_array_equal(np.asarray(ours.idx), np.asarray(theirs.idx))
     np.testing.assert_array_equal(np.asarray(ours.reference_position), np.asarray(r))
     assert _pairs(ours, len(moved)) == brute_force_pairs(moved, 0.05)
     still = jax.jit(s.update)(jnp.asarray(moved) + 0.001, ours)  # under skin/2: no rebuild
     np.testing.assert_array_equal(np.asarray(still.reference_position), np.asarray(r))
+
+
+def _wall_lists_by_hand(nbrs, nf):
+    """{fluid row: its boundary neighbours} from the full list, the reference for wall_rows."""
+    idx, n = np.asarray(nbrs.idx), nbrs.idx.shape[0]
+    return {i: sorted(int(j) for j in idx[i] if nf <= j < n) for i in range(nf)
+            if np.any((idx[i] >= nf) & (idx[i] < n))}
+
+
+def test_wall_rows_list_every_boundary_neighbour_and_overflow_is_never_silent():
+    """The wall terms are summed over Neighbors.wall_rows / wall_idx only: after a rebuild
+    they must hold every fluid row with a boundary neighbour and each of those neighbours
+    (anything left out would be a wall force silently lost), and outgrowing their room must
+    set the overflow bit that makes the rollout reallocate."""
+    import jax
+
+    rng = np.random.default_rng(3)
+    fluid = rng.uniform([0.0, 0.0], [1.0, 0.5], size=(800, 2))
+    floor = np.stack([np.arange(-0.02, 1.02, 0.01), np.full(104, -0.01)], 1)
+    pos = np.concatenate([fluid, floor, floor - [0.0, 0.01]])
+    nf = len(fluid)
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.03, skin=0.01, n_fluid=nf)
+    nbrs = s.allocate(jnp.asarray(pos))
+    moved = pos.copy()
+    moved[:nf] += rng.normal(0.0, 0.01, size=fluid.shape)
+    moved[:nf, 1] -= 0.01  # every fluid particle moves down: more rows reach the floor
+    for lst, at in ((nbrs, pos), (jax.jit(s.update)(jnp.asarray(moved), nbrs), moved)):
+        want = _wall_lists_by_hand(lst, nf)
+        rows, wall_idx = np.asarray(lst.wall_rows), np.asarray(lst.wall_idx)
+        got = {int(r): sorted(int(j) for j in wall_idx[k] if j < len(at))
+               for k, r in enumerate(rows) if r < len(at)}
+        assert not overflowed(lst) and len(want) > 20
+        assert got == want
+    crowd = moved.copy()
+    crowd[:nf, 1] = rng.uniform(-0.005, 0.02, size=nf)  # all the fluid on the floor
+    assert overflowed(jax.jit(s.update)(jnp.asarray(crowd), nbrs))
+    assert not overflowed(s.allocate(jnp.asarray(crowd)))
