@@ -94,8 +94,7 @@ def main():
     def rates_cost(sc):
         rates = make_rates(sc, particles)
         nudge = lambda c, k: jax.tree.map(lambda u, du: u + 1e-12 * du, c,
-                                          rates(c, state.time, params, nbrs.idx,
-                                                nbrs.wall_rows, nbrs.wall_idx)[0])
+                                          rates(c, state.time, params, nbrs)[0])
         f = jax.jit(lambda y: jax.lax.scan(lambda c, k: (nudge(c, k), None), y, jnp.arange(S))[0])
         return time_call(f, y)[1]
 

@@ -21,17 +21,22 @@ Q_MIN = 0.01
 EPS_SUPPORT = 1e-6  # of the kernel's peak W(0), see wall_pressure
 
 
-def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
+def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity, rows=None):
     """Pressure of each boundary particle b, Pa, (Nb,): Adami, Hu & Adams (2012), eq. 27,
     the kernel average of its fluid neighbours plus the hydrostatic correction (static walls),
       p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / (sum_f W_bf + 1e-6 W(0)))
     (0 with no fluid near).
+    idx: the Dense list (N, K), or with rows (B,) (neighbors.Neighbors.wet_rows, the boundary
+    rows with a fluid neighbour, padded with N) their fluid neighbours (B, T) (wet_idx): the sum
+    then runs over those rows only and every other boundary particle gets 0, as it would.
     sphjax's addition to the paper's walls, see `wall_support`."""
-    jb = idx[n_fluid:]
+    n = position.shape[0]
+    jb = idx[n_fluid:] if rows is None else idx
+    own = slice(n_fluid, None) if rows is None else jnp.minimum(rows, n - 1)
     fluid = jb < n_fluid
     jc = jnp.where(fluid, jb, 0)
-    rx = position[n_fluid:, None, 0] - position[jc, 0]
-    ry = position[n_fluid:, None, 1] - position[jc, 1]
+    rx = position[own, None, 0] - position[jc, 0]
+    ry = position[own, None, 1] - position[jc, 1]
     q = jnp.sqrt(rx * rx + ry * ry) / h
     w = jnp.where(fluid, kernels.w(q, h), 0.0)
     num = jnp.sum(w * (p[jc] - rho[jc] * gravity * ry), axis=1)
@@ -42,7 +47,10 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity):
     den = jnp.sum(w, axis=1) + EPS_SUPPORT * kernels.alpha_d(h)
     # Clamped at 0: above a free surface the hydrostatic term turns negative and the wall would
     # suck fluid up along itself (measured: unstable within 0.1 s in the still tank).
-    return jnp.maximum(num / den, 0.0)
+    p_b = jnp.maximum(num / den, 0.0)
+    if rows is None:
+        return p_b
+    return jnp.zeros(n - n_fluid, p_b.dtype).at[rows - n_fluid].set(p_b, mode="drop")
 
 
 def wall_continuity(pairs, f):

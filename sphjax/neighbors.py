@@ -49,15 +49,23 @@ def _neighbor_fn(box, cutoff, skin, capacity_multiplier):
 
 @jax_md_dataclasses.dataclass
 class Neighbors(partition.NeighborList):
-    """jax-md's NeighborList plus wall_rows (W,) int32: the fluid rows (< n_fluid) whose list
-    holds a boundary neighbour, in order, padded with N (no row), and wall_idx (W, S) int32,
-    the boundary neighbours of each (N in empty slots); both None without n_fluid."""
+    """jax-md's NeighborList plus two compact sub-lists, built with it (None without n_fluid):
+
+      wall_rows (W,) int32  the fluid rows (< n_fluid) whose list holds a boundary neighbour,
+                            in order, padded with N (no row)
+      wall_idx (W, S)       the boundary neighbours of each (N in empty slots)
+      wet_rows (B,)         the boundary rows whose list holds a fluid neighbour (the walls'
+                            Adami pressure is 0 elsewhere), padded with N
+      wet_idx (B, T)        the fluid neighbours of each
+    """
 
     wall_rows: jax.Array | None = None
-    wall_idx: jax.Array | None = None  # (W, S): each wall row's boundary neighbours, N = empty
+    wall_idx: jax.Array | None = None
+    wet_rows: jax.Array | None = None
+    wet_idx: jax.Array | None = None
 
 
-WALL_ROW_HEADROOM = 1.5  # x the wall rows at allocation, + 64, + 16 per extra slot asked for
+SUBLIST_HEADROOM = 1.5  # x the rows of a sub-list at allocation, + 64, + 16 per extra slot asked
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,39 +97,31 @@ class NeighborSearch:
         if extra:
             nbrs = self._fn().allocate(self._shift(position), extra_capacity=extra)
         nbrs = Neighbors(**_base_fields(nbrs))
-        n = nbrs.idx.shape[0]
-        if not 0 < self.n_fluid < n:
-            return nbrs
-        j = np.asarray(nbrs.idx[:self.n_fluid])
-        walls = np.sum((j >= self.n_fluid) & (j < n), axis=1)
-        w = WALL_ROW_HEADROOM * np.count_nonzero(walls) + 64 + 16 * int(extra_capacity)
-        width = min(self.n_fluid, 64 * int(np.ceil(w / 64)))
-        slots = min(j.shape[1], 4 * int(np.ceil((walls.max() + 2 + int(extra_capacity)) / 4)))
-        return self._with_wall_rows(nbrs, width, slots)
-
-    def _with_wall_rows(self, nbrs, width: int, slots: int):
-        """nbrs (a jax-md list of this search) as Neighbors with its wall rows: `width` rows of
-        `slots` boundary neighbours each. More such rows, or more boundary neighbours in one,
-        set the neighbour-overflow bit (the extra ones are dropped)."""
         n, nf = nbrs.idx.shape[0], self.n_fluid
-        j = nbrs.idx[:nf]
-        has = jnp.any((j >= nf) & (j < n), axis=1)
-        count = jnp.cumsum(has.astype(jnp.int32))
-        dest = jnp.where(has, jnp.minimum(count - 1, width), width)  # width: a dump slot
-        rows = jnp.full((width + 1,), n, jnp.int32).at[dest].set(
-            jnp.arange(nf, dtype=jnp.int32))[:width]
-        jw = nbrs.idx[jnp.minimum(rows, n - 1)]  # (width, K), compacted to the boundary ones
-        keep = (jw >= nf) & (jw < n) & (rows < n)[:, None]
-        slot = _running_count(keep)
-        col = jnp.where(keep, jnp.minimum(slot - 1, slots), slots)
-        dest = (jnp.arange(width, dtype=jnp.int32)[:, None] * (slots + 1) + col).reshape(-1)
-        wall_idx = jnp.full((width * (slots + 1),), n, jw.dtype).at[dest].set(jw.reshape(-1))
-        over = count[-1] > width
-        if slot.shape[1]:  # (a list of 0 slots has no row to overflow)
-            over = over | (jnp.max(slot[:, -1]) > slots)
-        err = nbrs.error.update(PEC.NEIGHBOR_LIST_OVERFLOW, over)
-        return Neighbors(**dict(_base_fields(nbrs), error=err), wall_rows=rows,
-                         wall_idx=wall_idx.reshape(width, slots + 1)[:, :slots])
+        if not 0 < nf < n:
+            return nbrs
+        idx = np.asarray(nbrs.idx)
+        shapes = []
+        for lo, hi, other in ((0, nf, lambda j: (j >= nf) & (j < n)), (nf, n, lambda j: j < nf)):
+            per_row = np.sum(other(idx[lo:hi]), axis=1)
+            w = SUBLIST_HEADROOM * np.count_nonzero(per_row) + 64 + 16 * int(extra_capacity)
+            width = min(hi - lo, 64 * int(np.ceil(w / 64)))
+            slots = per_row.max() + 2 + int(extra_capacity)
+            shapes += [width, min(idx.shape[1], 4 * int(np.ceil(slots / 4)))]
+        return self._with_sublists(nbrs, *shapes)
+
+    def _with_sublists(self, nbrs, wall_width: int, wall_slots: int, wet_width: int,
+                       wet_slots: int):
+        """nbrs (a jax-md list of this search) as Neighbors with its wall and wet lists, of the
+        given widths (rows) and slots. Outgrowing either sets the neighbour-overflow bit."""
+        n, nf = nbrs.idx.shape[0], self.n_fluid
+        wall_rows, wall_idx, over_wall = _sublist(nbrs.idx, 0, nf, lambda j: (j >= nf) & (j < n),
+                                                  wall_width, wall_slots)
+        wet_rows, wet_idx, over_wet = _sublist(nbrs.idx, nf, n, lambda j: j < nf, wet_width,
+                                               wet_slots)
+        err = nbrs.error.update(PEC.NEIGHBOR_LIST_OVERFLOW, over_wall | over_wet)
+        return Neighbors(**dict(_base_fields(nbrs), error=err), wall_rows=wall_rows,
+                         wall_idx=wall_idx, wet_rows=wet_rows, wet_idx=wet_idx)
 
     def update(self, position, nbrs, axis_name=None):
         """Rebuild when some particle moved more than skin/2 since the last build.
@@ -134,9 +134,10 @@ class NeighborSearch:
             r = self._shift(position)
             # a box under 3 cells a side has no cell list: jax-md's all-pairs build
             build = self._rebuild if nbrs.cell_list_fn is not None else self.jax_md_rebuild
-            shape, plain = getattr(nbrs, "wall_idx", None), build
-            if shape is not None:
-                build = lambda r, nb: self._with_wall_rows(plain(r, nb), *shape.shape)
+            plain = build
+            if getattr(nbrs, "wall_idx", None) is not None:
+                shapes = nbrs.wall_idx.shape + nbrs.wet_idx.shape
+                build = lambda r, nb: self._with_sublists(plain(r, nb), *shapes)
             else:  # the same pytree from both branches of the cond
                 build = lambda r, nb: Neighbors(**_base_fields(plain(r, nb)))
             moved = jnp.max(jnp.sum((r - nbrs.reference_position) ** 2, axis=-1))
@@ -178,6 +179,28 @@ class NeighborSearch:
         err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k)
         return dataclasses.replace(nbrs, idx=idx.reshape(n, k + 1)[:, :k], reference_position=r,
                                    error=err)
+
+
+def _sublist(idx, lo: int, hi: int, other, width: int, slots: int):
+    """The rows lo..hi-1 of the Dense list idx (N, K) that hold a neighbour j with other(j),
+    compacted: rows (width,) int32 in order, padded with N; cols (width, slots), those
+    neighbours of each, N in empty slots; and whether some were left out (overflow)."""
+    n = idx.shape[0]
+    has = jnp.any(other(idx[lo:hi]), axis=1)
+    count = jnp.cumsum(has.astype(jnp.int32))
+    dest = jnp.where(has, jnp.minimum(count - 1, width), width)  # width: a dump slot
+    rows = jnp.full((width + 1,), n, jnp.int32).at[dest].set(
+        jnp.arange(lo, hi, dtype=jnp.int32))[:width]
+    j = idx[jnp.minimum(rows, n - 1)]  # (width, K), compacted to the other kind
+    keep = other(j) & (rows < n)[:, None]
+    slot = _running_count(keep)
+    col = jnp.where(keep, jnp.minimum(slot - 1, slots), slots)
+    dest = (jnp.arange(width, dtype=jnp.int32)[:, None] * (slots + 1) + col).reshape(-1)
+    cols = jnp.full((width * (slots + 1),), n, j.dtype).at[dest].set(j.reshape(-1))
+    over = count[-1] > width
+    if slot.shape[1]:  # (a list of 0 slots has no row to overflow)
+        over = over | (jnp.max(slot[:, -1]) > slots)
+    return rows, cols.reshape(width, slots + 1)[:, :slots], over
 
 
 def _base_fields(nbrs) -> dict:

@@ -50,11 +50,10 @@ def _shared(a):
 
 
 def make_rates(scene, particles, boundary_motion=None):
-    """rates(y, t, params, idx, wall_rows=None, wall_idx=None) for y = (position, velocity,
-    density) of the fluid rows -> ((dr/dt, dv/dt, drho/dt), aux). idx: the Dense list (N, K);
-    wall_rows, wall_idx: the list's `neighbors.Neighbors` wall lists, the rows that hold a
-    boundary neighbour and those neighbours (None: the wall terms are summed over every row's
-    slots instead, the same rates to round-off at ~1.2x the cost).
+    """rates(y, t, params, nbrs) for y = (position, velocity, density) of the fluid rows ->
+    ((dr/dt, dv/dt, drho/dt), aux). nbrs: the neighbour list (neighbors.Neighbors; with its
+    compact sub-lists the wall terms and the walls' pressure run over the rows that need them,
+    else over every row's slots: the same rates to round-off at ~1.3x the cost).
 
     Every fluid-pair term contributes its pair expression and all of them are summed over the
     neighbour slots in one pass (`pairs.reduce_slots`); the wall terms (repulsion, the walls'
@@ -78,7 +77,10 @@ def make_rates(scene, particles, boundary_motion=None):
     press = PRESSURE[scene.pressure]
     diffusion = scene.density_diffusion != "none"
 
-    def rates(y, t, params, idx, wall_rows=None, wall_idx=None):
+    def rates(y, t, params, nbrs):
+        idx = nbrs.idx
+        wall_rows, wall_idx, wet_rows, wet_idx = (getattr(nbrs, a, None) for a in (
+            "wall_rows", "wall_idx", "wet_rows", "wet_idx"))
         pos_f, vel_f, rho_f = y
         wall_pos, wall_vel = boundary_motion(t, params)
         pos = jnp.concatenate([pos_f, wall_pos])
@@ -87,8 +89,9 @@ def make_rates(scene, particles, boundary_motion=None):
         pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h)  # shared by every pass below
         p = eos.pressure(rho, rho0, params.c0)
         if scene.wall_pressure:
-            p_wall = boundaries.wall_pressure(pos, p, rho, idx, n_fluid=nf, h=h,
-                                              gravity=params.gravity)
+            wet = wet_rows is not None  # the boundary rows with fluid near, or all of them
+            p_wall = boundaries.wall_pressure(pos, p, rho, wet_idx if wet else idx, n_fluid=nf,
+                                              h=h, gravity=params.gravity, rows=wet_rows)
             p = jnp.concatenate([p[:nf], p_wall])
             rho = jnp.concatenate([rho_f, eos.density(p_wall, wall_rho, params.c0)])
         f = Fields(rho=rho, p=p, c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=None,
@@ -177,7 +180,7 @@ def make_step(scene, particles, *, axis_name=None):
         nbrs = search.update(state.position, nbrs, axis_name)
         active = state.active
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
-        f = lambda yy, t: rates(yy, t, params, nbrs.idx, *_wall_lists(nbrs))
+        f = lambda yy, t: rates(yy, t, params, nbrs)
         if scene.integrator == "verlet":
             y, k, aux = integrate.velocity_verlet(f, y, state.rates, state.time, dt)
         else:
@@ -219,16 +222,11 @@ def make_step(scene, particles, *, axis_name=None):
             return state
         nbrs = search.update(state.position, nbrs)  # the list of these positions
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
-        k, _ = rates(y, state.time, params, nbrs.idx, *_wall_lists(nbrs))
+        k, _ = rates(y, state.time, params, nbrs)
         return state.replace(rates=k)
 
     step.prime = prime
     return step
-
-
-def _wall_lists(nbrs):
-    """(wall_rows, wall_idx) of a neighbors.Neighbors, (None, None) for a plain jax-md list."""
-    return getattr(nbrs, "wall_rows", None), getattr(nbrs, "wall_idx", None)
 
 
 def parking_positions(scene):

@@ -1,0 +1,40 @@
+"""The wall terms and the walls' pressure run over the neighbour list's compact sub-lists (the
+fluid rows near a wall, the boundary rows near fluid; neighbors.Neighbors): the rates must be
+those of the sums over every row's slots, term for term, for a single-phase dam break and for
+the two-phase lab case with its gate lifting."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sphjax import case, rollout
+from sphjax.step import make_rates, neighbor_search
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("dam_break", ["dp=0.05"]),
+    ("lab_gate", ["dp=0.02"]),
+])
+def test_rates_over_the_sublists_equal_the_rates_over_every_slot(x64, name, overrides):
+    cfg = case.load(name, overrides + ['precision="float64"'])
+    scene, particles, params = case.build(cfg)
+    state = rollout.initial_state(scene, particles)
+    nf = scene.n_fluid
+    rng = np.random.default_rng(4)
+    vel = np.asarray(state.velocity).copy()
+    vel[:nf] += 0.3 * rng.normal(size=(nf, 2))  # every term non-zero
+    rho = np.asarray(state.density).copy()
+    rho[:nf] *= 1.0 + 0.003 * rng.normal(size=nf)
+    nbrs = neighbor_search(scene).allocate(state.position)
+    plain = dataclasses.replace(nbrs, wall_rows=None, wall_idx=None, wet_rows=None, wet_idx=None)
+    assert nbrs.wall_rows is not None and np.sum(np.asarray(nbrs.wall_rows) < nf) > 10
+    rates = make_rates(scene, particles)
+    y = (state.position[:nf], jnp.asarray(vel[:nf]), jnp.asarray(rho[:nf]))
+    t = 0.05  # the lab case's gate is then 5 cm up: moving boundary rows
+    (dr, dv, drho), _ = jax.jit(rates)(y, t, params, nbrs)
+    (dr0, dv0, drho0), _ = jax.jit(rates)(y, t, params, plain)
+    for got, want in ((dr, dr0), (dv, dv0), (drho, drho0)):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=0,
+                                   atol=1e-12 * float(np.max(np.abs(want))))
