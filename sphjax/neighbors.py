@@ -77,7 +77,7 @@ class NeighborSearch:
     cutoff: float
     skin: float
     capacity_multiplier: float = 1.25
-    n_fluid: int = 0  # > 0: list the wall rows (Neighbors.wall_rows) at every build
+    n_fluid: int = 0  # > 0: build the sub-lists (Neighbors.wall_rows etc.) with every list
 
     def _fn(self):
         return _neighbor_fn(tuple(self.box), self.cutoff, self.skin, self.capacity_multiplier)
@@ -101,14 +101,17 @@ class NeighborSearch:
         if not 0 < nf < n:
             return nbrs
         idx = np.asarray(nbrs.idx)
-        shapes = []
-        for lo, hi, other in ((0, nf, lambda j: (j >= nf) & (j < n)), (nf, n, lambda j: j < nf)):
+        lists = {}
+        for name, lo, hi, other in (("wall", 0, nf, lambda j: (j >= nf) & (j < n)),
+                                    ("wet", nf, n, lambda j: j < nf)):
             per_row = np.sum(other(idx[lo:hi]), axis=1)
             w = SUBLIST_HEADROOM * np.count_nonzero(per_row) + 64 + 16 * int(extra_capacity)
             width = min(hi - lo, 64 * int(np.ceil(w / 64)))
             slots = per_row.max() + 2 + int(extra_capacity)
-            shapes += [width, min(idx.shape[1], 4 * int(np.ceil(slots / 4)))]
-        return self._with_sublists(nbrs, *shapes)
+            slots = min(idx.shape[1], 4 * int(np.ceil(slots / 4)))
+            rows, cols = _sublist_host(idx, lo, hi, other, width, slots)
+            lists[name + "_rows"], lists[name + "_idx"] = jnp.asarray(rows), jnp.asarray(cols)
+        return dataclasses.replace(nbrs, **lists)
 
     def _with_sublists(self, nbrs, wall_width: int, wall_slots: int, wet_width: int,
                        wet_slots: int):
@@ -203,6 +206,22 @@ def _sublist(idx, lo: int, hi: int, other, width: int, slots: int):
     return rows, cols.reshape(width, slots + 1)[:, :slots], over
 
 
+def _sublist_host(idx, lo, hi, other, width, slots):
+    """`_sublist` on the host (numpy, for the allocation: no compilation), the same layout;
+    sized to fit."""
+    n = idx.shape[0]
+    found = lo + np.flatnonzero(np.any(other(idx[lo:hi]), axis=1))
+    rows = np.full(width, n, np.int32)
+    rows[:len(found)] = found
+    j = idx[found]
+    keep = other(j)
+    order = np.argsort(~keep, axis=1, kind="stable")  # the kept ones first, in slot order
+    cols = np.full((width, slots), n, np.int32)
+    cols[:len(found)] = np.where(np.take_along_axis(keep, order, 1),
+                                 np.take_along_axis(j, order, 1), n)[:, :slots]
+    return rows, cols
+
+
 def _base_fields(nbrs) -> dict:
     """The fields of jax-md's NeighborList of nbrs (a NeighborList or a Neighbors)."""
     return {f.name: getattr(nbrs, f.name) for f in dataclasses.fields(partition.NeighborList)}
@@ -214,6 +233,15 @@ def _running_count(mask):
     step = lambda c, col: (c + col, c + col)
     zero = jnp.zeros(mask.shape[0], jnp.int32)
     return jax.lax.scan(step, zero, mask.T.astype(jnp.int32))[1].T
+
+
+def describe(nbrs) -> str:
+    """The list's room, for messages: "capacity K" and each sub-list's rows x slots."""
+    text = f"capacity {nbrs.idx.shape[1]}"
+    if getattr(nbrs, "wall_idx", None) is not None:
+        text += (f" (wall rows {nbrs.wall_idx.shape[0]} x {nbrs.wall_idx.shape[1]}, "
+                 f"wet rows {nbrs.wet_idx.shape[0]} x {nbrs.wet_idx.shape[1]})")
+    return text
 
 
 def overflowed(nbrs) -> bool:

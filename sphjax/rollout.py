@@ -164,14 +164,14 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
                 break
             if attempt > MAX_REALLOCATIONS:
                 raise RuntimeError(f"neighbour list still overflows after {MAX_REALLOCATIONS} "
-                                   f"reallocations (capacity {new_nbrs.idx.shape[1]})")
+                                   f"reallocations ({neighbors.describe(new_nbrs)})")
             nbrs = allocate(search, state, nbrs, attempt=attempt)
             if k == 1:  # the first chunk's rates at t = 0 came from the overflowed list too
                 state = prime(state0, params, nbrs)
             n_realloc += 1
             if progress:
-                print(f"\nneighbour list overflow at frame {k}: reallocated with capacity "
-                      f"{nbrs.idx.shape[1]}, redoing the chunk", file=stream)
+                print(f"\nneighbour list overflow at frame {k}: reallocated with "
+                      f"{neighbors.describe(nbrs)}, redoing the chunk", file=stream)
         dt_chunk = _time.perf_counter() - t0
         if k == 1:
             compile_s = dt_chunk

@@ -75,6 +75,10 @@ def test_wall_rows_list_every_boundary_neighbour_and_overflow_is_never_silent():
     nf = len(fluid)
     s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.03, skin=0.01, n_fluid=nf)
     nbrs = s.allocate(jnp.asarray(pos))
+    shapes = nbrs.wall_idx.shape + nbrs.wet_idx.shape  # built on the host at allocation ...
+    again = jax.jit(lambda nb: s._with_sublists(nb, *shapes))(nbrs)  # ... and in the step
+    for key in ("wall_rows", "wall_idx", "wet_rows", "wet_idx"):
+        np.testing.assert_array_equal(np.asarray(getattr(again, key)), getattr(nbrs, key))
     moved = pos.copy()
     moved[:nf] += rng.normal(0.0, 0.01, size=fluid.shape)
     moved[:nf, 1] -= 0.01  # every fluid particle moves down: more rows reach the floor
