@@ -22,7 +22,8 @@ that hold a boundary neighbour, 6-15 % of them in a dam break. The wall terms (r
 walls' pressure, continuity and friction) are summed over those rows only (step.make_rates):
 every other row has no boundary neighbour in its list, so its wall terms are exactly zero; on
 the dam break at dp 0.02 this is ~1.2x per step. The rows have their own capacity (sized at
-allocation with headroom), and outgrowing it sets the list's overflow bit like a full row.
+allocation with headroom), and outgrowing it sets an overflow bit of its own, which every
+check of the list sees like a full row (`Neighbors.did_buffer_overflow`).
 """
 from __future__ import annotations
 
@@ -64,8 +65,19 @@ class Neighbors(partition.NeighborList):
     wet_rows: jax.Array | None = None
     wet_idx: jax.Array | None = None
 
+    @property
+    def did_buffer_overflow(self):
+        """jax-md's overflow bits, or a sub-list's (SUBLIST_OVERFLOW): every check of the list
+        (rollouts, ensembles, fits) sees both."""
+        return self.error.code & (PEC.NEIGHBOR_LIST_OVERFLOW | PEC.CELL_LIST_OVERFLOW
+                                  | SUBLIST_OVERFLOW)
+
 
 SUBLIST_HEADROOM = 1.5  # x the rows of a sub-list at allocation, + 64, + 16 per extra slot asked
+SUBLIST_MAX_SHARE = 0.4  # no sub-lists when the wall rows' room exceeds this share of the fluid
+                         # rows (a slump spread on its floor: 2x slower with them, measured)
+SUBLIST_OVERFLOW = 16  # an error bit of its own (jax-md's are 1-8): a reallocation then grows
+                       # the sub-lists and leaves the main list's K alone
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,18 +97,36 @@ class NeighborSearch:
     def _shift(self, position):
         return position - jnp.asarray(self.origin, position.dtype)[None, :]
 
-    def allocate(self, position, extra_capacity: int = 0):
+    def allocate(self, position, extra_capacity: int = 0, grow_from=None):
+        """A list of these positions with capacity_multiplier x their occupancy plus
+        extra_capacity slots. grow_from: the list that overflowed, when reallocating (`grow`):
+        K is then never below its K, and sub-lists that ran out get at least twice its rows and
+        4 more slots."""
         with jax.numpy_rank_promotion("allow"):  # jax-md broadcasts implicitly
-            return self._allocate(position, extra_capacity)
+            return self._allocate(position, extra_capacity, grow_from)
 
-    def _allocate(self, position, extra_capacity):
+    def _allocate(self, position, extra_capacity, grow_from=None):
         # Round capacity up to a multiple of 8 so reallocations reuse compiled shapes.
         nbrs = self._fn().allocate(self._shift(position))
         k = nbrs.idx.shape[1]
-        extra = int(extra_capacity) + (-(k + extra_capacity)) % 8
-        if extra:
-            nbrs = self._fn().allocate(self._shift(position), extra_capacity=extra)
-        nbrs = Neighbors(**_base_fields(nbrs))
+        want = max(k + int(extra_capacity), 0 if grow_from is None else grow_from.idx.shape[1])
+        want += (-want) % 8  # (never below the list it grows from)
+        if want != k:
+            nbrs = self._fn().allocate(self._shift(position), extra_capacity=want - k)
+        return self._host_sublists(Neighbors(**_base_fields(nbrs)), extra_capacity, grow_from)
+
+    def grow(self, position, nbrs, overflowed, attempt: int):
+        """The list to redo a chunk with: nbrs was the chunk's list (of `position`, its start),
+        overflowed the list it ended with. A full main list is reallocated with 8 more slots
+        per attempt (`allocate`); when only a sub-list ran out, nbrs is kept (its K and its
+        cell list) and only its sub-lists are rebuilt, with twice the rows and 4 more slots."""
+        if overflowed.error.code & (PEC.NEIGHBOR_LIST_OVERFLOW | PEC.CELL_LIST_OVERFLOW):
+            return self.allocate(position, extra_capacity=8 * attempt, grow_from=overflowed)
+        return self._host_sublists(nbrs, 0, overflowed)
+
+    def _host_sublists(self, nbrs, extra_capacity, grow_from):
+        """nbrs with its sub-lists built on the host (numpy: nothing to compile), sized with
+        headroom (and grown where grow_from's ran out)."""
         n, nf = nbrs.idx.shape[0], self.n_fluid
         if not 0 < nf < n:
             return nbrs
@@ -109,6 +139,12 @@ class NeighborSearch:
             width = min(hi - lo, 64 * int(np.ceil(w / 64)))
             slots = per_row.max() + 2 + int(extra_capacity)
             slots = min(idx.shape[1], 4 * int(np.ceil(slots / 4)))
+            old = getattr(grow_from, name + "_idx", None)
+            if old is not None and grow_from.error.code & SUBLIST_OVERFLOW:
+                width = max(width, min(hi - lo, 2 * old.shape[0]))
+                slots = max(slots, min(idx.shape[1], old.shape[1] + 4))
+            if name == "wall" and width > SUBLIST_MAX_SHARE * nf:
+                return nbrs  # most rows touch a wall: the sums over every slot cost less
             rows, cols = _sublist_host(idx, lo, hi, other, width, slots)
             lists[name + "_rows"], lists[name + "_idx"] = jnp.asarray(rows), jnp.asarray(cols)
         return dataclasses.replace(nbrs, **lists)
@@ -116,13 +152,13 @@ class NeighborSearch:
     def _with_sublists(self, nbrs, wall_width: int, wall_slots: int, wet_width: int,
                        wet_slots: int):
         """nbrs (a jax-md list of this search) as Neighbors with its wall and wet lists, of the
-        given widths (rows) and slots. Outgrowing either sets the neighbour-overflow bit."""
+        given widths (rows) and slots. Outgrowing either sets the SUBLIST_OVERFLOW bit."""
         n, nf = nbrs.idx.shape[0], self.n_fluid
         wall_rows, wall_idx, over_wall = _sublist(nbrs.idx, 0, nf, lambda j: (j >= nf) & (j < n),
                                                   wall_width, wall_slots)
         wet_rows, wet_idx, over_wet = _sublist(nbrs.idx, nf, n, lambda j: j < nf, wet_width,
                                                wet_slots)
-        err = nbrs.error.update(PEC.NEIGHBOR_LIST_OVERFLOW, over_wall | over_wet)
+        err = nbrs.error.update(SUBLIST_OVERFLOW, over_wall | over_wet)
         return Neighbors(**dict(_base_fields(nbrs), error=err), wall_rows=wall_rows,
                          wall_idx=wall_idx, wet_rows=wet_rows, wet_idx=wet_idx)
 

@@ -165,7 +165,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             if attempt > MAX_REALLOCATIONS:
                 raise RuntimeError(f"neighbour list still overflows after {MAX_REALLOCATIONS} "
                                    f"reallocations ({neighbors.describe(new_nbrs)})")
-            nbrs = allocate(search, state, nbrs, attempt=attempt)
+            nbrs = search.grow(state.position, nbrs, new_nbrs, attempt)
             if k == 1:  # the first chunk's rates at t = 0 came from the overflowed list too
                 state = prime(state0, params, nbrs)
             n_realloc += 1

@@ -15,7 +15,7 @@ from sphjax.step import make_rates, neighbor_search
 
 @pytest.mark.parametrize("name, overrides", [
     ("dam_break", ["dp=0.05"]),
-    ("lab_gate", ["dp=0.02"]),
+    ("lab_gate", []),  # dp 0.01: at 0.02 most rows touch a wall and it has no sub-lists
 ])
 def test_rates_over_the_sublists_equal_the_rates_over_every_slot(x64, name, overrides):
     cfg = case.load(name, overrides + ['precision="float64"'])
