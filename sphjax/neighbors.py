@@ -144,7 +144,8 @@ class NeighborSearch:
                 width = max(width, min(hi - lo, 2 * old.shape[0]))
                 slots = max(slots, min(idx.shape[1], old.shape[1] + 4))
             if name == "wall" and width > SUBLIST_MAX_SHARE * nf:
-                return nbrs  # most rows touch a wall: the sums over every slot cost less
+                return dataclasses.replace(  # most rows touch a wall: the sums over every
+                    nbrs, wall_rows=None, wall_idx=None, wet_rows=None, wet_idx=None)  # slot
             rows, cols = _sublist_host(idx, lo, hi, other, width, slots)
             lists[name + "_rows"], lists[name + "_idx"] = jnp.asarray(rows), jnp.asarray(cols)
         return dataclasses.replace(nbrs, **lists)
