@@ -124,6 +124,11 @@ class NeighborSearch:
             return self.allocate(position, extra_capacity=8 * attempt, grow_from=overflowed)
         return self._host_sublists(nbrs, 0, overflowed)
 
+    def _sublist_kinds(self, n: int):
+        """(name, first row, end row, which neighbours) of each sub-list, for a list of N = n."""
+        nf = self.n_fluid
+        return (("wall", 0, nf, lambda j: (j >= nf) & (j < n)), ("wet", nf, n, lambda j: j < nf))
+
     def _host_sublists(self, nbrs, extra_capacity, grow_from):
         """nbrs with its sub-lists built on the host (numpy: nothing to compile), sized with
         headroom (and grown where grow_from's ran out)."""
@@ -132,8 +137,7 @@ class NeighborSearch:
             return nbrs
         idx = np.asarray(nbrs.idx)
         lists = {}
-        for name, lo, hi, other in (("wall", 0, nf, lambda j: (j >= nf) & (j < n)),
-                                    ("wet", nf, n, lambda j: j < nf)):
+        for name, lo, hi, other in self._sublist_kinds(n):
             per_row = np.sum(other(idx[lo:hi]), axis=1)
             w = SUBLIST_HEADROOM * np.count_nonzero(per_row) + 64 + 16 * int(extra_capacity)
             width = min(hi - lo, 64 * int(np.ceil(w / 64)))
@@ -154,11 +158,10 @@ class NeighborSearch:
                        wet_slots: int):
         """nbrs (a jax-md list of this search) as Neighbors with its wall and wet lists, of the
         given widths (rows) and slots. Outgrowing either sets the SUBLIST_OVERFLOW bit."""
-        n, nf = nbrs.idx.shape[0], self.n_fluid
-        wall_rows, wall_idx, over_wall = _sublist(nbrs.idx, 0, nf, lambda j: (j >= nf) & (j < n),
-                                                  wall_width, wall_slots)
-        wet_rows, wet_idx, over_wet = _sublist(nbrs.idx, nf, n, lambda j: j < nf, wet_width,
-                                               wet_slots)
+        n = nbrs.idx.shape[0]
+        (_, lo, hi, other), (_, lo2, hi2, other2) = self._sublist_kinds(n)
+        wall_rows, wall_idx, over_wall = _sublist(nbrs.idx, lo, hi, other, wall_width, wall_slots)
+        wet_rows, wet_idx, over_wet = _sublist(nbrs.idx, lo2, hi2, other2, wet_width, wet_slots)
         err = nbrs.error.update(SUBLIST_OVERFLOW, over_wall | over_wet)
         return Neighbors(**dict(_base_fields(nbrs), error=err), wall_rows=wall_rows,
                          wall_idx=wall_idx, wet_rows=wet_rows, wet_idx=wet_idx)

@@ -103,13 +103,6 @@ def initial_state(scene, particles) -> State:
                  time=jnp.asarray(0.0, dt), active=active)
 
 
-def allocate(search, state, nbrs=None, *, attempt: int = 0):
-    """Allocate (or grow) the neighbour list on the host: capacity_multiplier x the current
-    occupancy, plus 8 more slots per failed attempt (jax-md rounds to our multiple of 8)."""
-    extra = 0 if nbrs is None else 8 * attempt
-    return search.allocate(state.position, extra_capacity=extra)
-
-
 def describe_bad(scene, particles, state: State, index: int, step_no: int, t: float) -> str:
     i = int(index)
     p = np.asarray(state.position[i])
@@ -141,7 +134,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     search = neighbor_search(scene)
     chunk = make_chunk(step, scene.steps_per_frame, probes)
     state = initial_state(scene, particles)
-    nbrs = allocate(search, state) if nbrs is None else nbrs
+    nbrs = search.allocate(state.position) if nbrs is None else nbrs
     prime = getattr(step, "prime", None)  # one-evaluation schemes: the rates at t = 0
     prime = jax.jit(prime) if prime is not None else (lambda s, p, nb: s)
     state0, state = state, prime(state, params, nbrs)
