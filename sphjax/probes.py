@@ -30,7 +30,9 @@ their areas, h the smoothing length:
   `boundaries.wall_pressure`):
     p(x, y) = sum_j V_j W_j (p_j + rho_j g (y_j - y)) / (sum_j V_j W_j + eps),
   W_j = Wendland C2 of |r_j - (x, y)| with smoothing length h_s = smoothing x h (the key
-  `smoothing`, default 1: the simulation's kernel, support 2h); eps = 1e-6 W(0) dp^2
+  `smoothing`, default 1: the simulation's kernel, support 2h), or h_s = radius / 2 (the key
+  `radius`, m: the support's radius, a sensor of one physical size at every dp, which a
+  resolution study needs: a reading tied to h shrinks with dp); eps = 1e-6 W(0) dp^2
   (boundaries.EPS_SUPPORT) fades the reading to 0 when no fluid particle is in the support.
   A wider reading (smoothing 2, support 4h, as TrixiParticles.jl reads the wall sensors of its
   2D dam-break validation) averages the few particles that carry an impact's first spike with
@@ -67,6 +69,7 @@ PROBE_SCHEMA = {  # [[probes]] (the docstring above says how each kind reads the
     "x": ("float", None, NONNEG),
     "y": ("float", None, NONNEG),  # pressure and velocity points only
     "smoothing": ("float", None, POS),  # pressure and velocity: the reading's h / the case's h
+    "radius": ("float", None, POS),  # pressure and velocity: the reading's support radius, m
 }
 POINT_KINDS = ("pressure", "velocity")  # the kinds that take a point (x, y); levels take x only
 
@@ -98,7 +101,7 @@ def _validate_probe(i, p, cfg) -> dict:
     point = out["kind"] in POINT_KINDS
     if point and "y" not in out:
         raise CaseError(f"probes.{i}.y: missing; a {out['kind']} probe is a point (x, y), m")
-    for key in ("y", "smoothing"):
+    for key in ("y", "smoothing", "radius"):
         if not point and key in out:
             raise CaseError(f"probes.{i}.{key} = {out[key]!r}: a {out['kind']} gauge reads a "
                             f"whole column at x; give x only")
@@ -109,9 +112,21 @@ def _validate_probe(i, p, cfg) -> dict:
         raise CaseError(f"probes.{i}.x = {out['x']!r}: outside the tank (0..{L} m)")
     if point and out["y"] > H + 1e-9:
         raise CaseError(f"probes.{i}.y = {out['y']!r}: outside the tank (0..{H} m)")
+    if "smoothing" in out and "radius" in out:
+        raise CaseError(f"probes.{i}.radius = {out['radius']!r}: give smoothing (in units of the "
+                        f"case's h) or radius (m), not both")
     out.setdefault("y", None)
-    out.setdefault("smoothing", 1.0 if point else None)
+    out.setdefault("radius", None)
+    out.setdefault("smoothing", 1.0 if point and out["radius"] is None else None)
     return out
+
+
+def reading_h(spec, h: float) -> float:
+    """The smoothing length of a point probe's reading, m: radius / 2 (a sensor of that physical
+    size at every dp) or smoothing x h (tied to the case's h)."""
+    if spec["radius"] is not None:
+        return spec["radius"] / kernels.SUPPORT
+    return spec["smoothing"] * h
 
 
 def columns(specs) -> list[str]:
@@ -190,7 +205,7 @@ def make_probes(cfg, particles):
             if not by_kind[kind]:
                 continue
             pts = jnp.asarray([[s["x"], s["y"]] for s in by_kind[kind]], dtype)
-            hs = jnp.asarray([[s["smoothing"] * h] for s in by_kind[kind]], dtype)  # (P, 1)
+            hs = jnp.asarray([[reading_h(s, h)] for s in by_kind[kind]], dtype)  # (P, 1)
             eps = EPS_SUPPORT * kernels.alpha_d(hs) * dp * dp
             w = shepard(shepard_weights(pts, pos, vol, hs), eps)
             if kind == "pressure":

@@ -10,7 +10,8 @@ def test_lobovsky_case_validates_without_warnings():
     cfg = case.load("dam_break_lobovsky")
     assert case.warnings(cfg) == []
     assert [p["name"] for p in cfg["probes"]] == ["H1", "H2", "H3", "H4", "P1", "P2", "P1_point"]
-    assert [p["smoothing"] for p in cfg["probes"][4:]] == [2.0, 2.0, 1.0]
+    assert [p["radius"] for p in cfg["probes"][4:]] == [0.08, 0.08, None]
+    assert [p["smoothing"] for p in cfg["probes"][4:]] == [None, None, 1.0]
     scene, _, _ = case.build(cfg)
     assert scene.n_fluid == 60 * 30
 
@@ -30,7 +31,7 @@ def test_lobovsky_two_frames_write_probes(tmp_path, capsys):
         assert len(t) == n_steps // 2 + 1 and t[0] == 0 and np.isclose(t[-1], n_steps * dt)
         assert g["H1"].shape == t.shape and g["H1"].attrs["units"] == "m"
         assert g["P1"].attrs["units"] == "Pa" and g["P1"].attrs["kind"] == "pressure"
-        assert np.isclose(g["P1"].attrs["y"], 0.003) and g["P1"].attrs["smoothing"] == 2.0
+        assert np.isclose(g["P1"].attrs["y"], 0.003) and g["P1"].attrs["radius"] == 0.08
         assert abs(g["H1"][0] - 0.3) < 0.01 and np.all(g["H4"][()] == 0)
     lines = (tmp_path / "probes.csv").read_text().splitlines()
     assert lines[0].startswith("# units: time s, H1 m") and lines[1] == "time,H1,H2,H3,H4,P1,P2,P1_point"

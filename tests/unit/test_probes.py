@@ -18,6 +18,7 @@ STILL = [dict(name="level_mid", kind="water_level", x=0.25),
          dict(name="p_corner", kind="pressure", x=0.5, y=0.003),   # below the first row
          dict(name="v_mid", kind="velocity", x=0.25, y=0.25)]
 WIDE = dict(name="p_corner_wide", kind="pressure", x=0.5, y=0.003, smoothing=2.0)  # support 4h
+SIZED = dict(name="p_corner_sized", kind="pressure", x=0.5, y=0.003, radius=0.1)  # support 0.1 m
 
 
 def _raw(name="still_tank"):
@@ -35,14 +36,15 @@ def test_still_tank_reads_depth_and_hydrostatic_pressure():
     - at t = 0 (hydrostatic densities) each pressure sensor reads rho g (H - y) within 0.5 %,
       also 3 mm above the floor in the corner, 9.5 mm below the first row's centres (a bare
       Shepard average reads 2.6 % low there: rho g times the particles' mean height, ~0.4 h),
-      and so does a sensor read with twice the kernel's smoothing length (support 4h);
+      and so do a sensor read with twice the kernel's smoothing length (support 4h) and one of
+      a fixed size (support radius 0.1 m, ~3h here);
     - over the last 0.2 s each level gauge is within 2 % of the depth (also the one on the
       wall), each sensor within 5 % of rho g (H - y): the solver's own still-tank pressure
       swings 1.00-1.07 rho g (H - y) with a 0.2 s period at this dp (measured; the physics test
       allows 5 % too), and the sensor follows the particles: within 1 % of the hydrostatically
       carried pressures of the particles within 1.2 dp at the end;
     - the velocity probe stays below 2 cm/s."""
-    cfg = _cfg(STILL + [WIDE], "dp=0.025", "t_end=0.3", "output_interval=0.1", probe_interval=0.002)
+    cfg = _cfg(STILL + [WIDE, SIZED], "dp=0.025", "t_end=0.3", "output_interval=0.1", probe_interval=0.002)
     scene, particles, params = case.build(cfg)
     got_t, got, last = [], [], []
     kw = probes.recorder(cfg, particles, dt=scene.dt,
@@ -57,7 +59,8 @@ def test_still_tank_reads_depth_and_hydrostatic_pressure():
     late = t > 0.1 - 1e-9
     for n in ("level_mid", "level_wall"):
         assert abs(series[n][late].mean() - H) < 0.02 * H, (n, series[n][late].mean())
-    for n, y in (("p_mid", 0.1), ("p_corner", 0.003), ("p_corner_wide", 0.003)):
+    for n, y in (("p_mid", 0.1), ("p_corner", 0.003), ("p_corner_wide", 0.003),
+                 ("p_corner_sized", 0.003)):
         exact = RHO * G * (H - y)
         assert abs(series[n][0] - exact) < 0.005 * exact, (n, series[n][0], exact)
         assert abs(series[n][late].mean() - exact) < 0.05 * exact, (n, series[n][late].mean(), exact)
@@ -79,6 +82,27 @@ def test_point_without_fluid_reads_zero_and_samples_are_differentiable():
     total = lambda pos: sum(jnp.sum(v) for v in sample(state.replace(position=pos), params).values())
     g = jax.jit(jax.grad(total))(state.position)
     assert np.all(np.isfinite(np.asarray(g))) and float(jnp.abs(g).max()) > 0
+
+
+def test_sensor_radius_is_metres_at_every_dp():
+    """radius (m) reads with smoothing length radius / 2 at any dp: at dp 0.05 a radius of 4h
+    is the smoothing-2 reading to round-off; at dp 0.025 the same radius is smoothing 4, and
+    the smoothing-2 reading differs from it (a sensor tied to h shrinks with dp)."""
+    r = 4 * case.h_of(_cfg(STILL, "dp=0.05"))
+    def read(dp, extra):
+        cfg = _cfg(STILL + extra, f"dp={dp}")
+        scene, particles, params = case.build(cfg)
+        state = rollout.initial_state(scene, particles)
+        state = state.replace(density=state.density * (1 + 0.01 * jnp.sin(40 * state.position[:, 0])))
+        out = probes.make_probes(cfg, particles)(state, params)
+        return {k: float(v) for k, v in out.items() if k.startswith("p_w")}
+    wide = dict(kind="pressure", x=0.25, y=0.2)
+    a = read(0.05, [dict(name="p_wide", smoothing=2.0, **wide), dict(name="p_wsized", radius=r, **wide)])
+    assert abs(a["p_wide"] - a["p_wsized"]) < 1e-5 * abs(a["p_wide"]), a
+    b = read(0.025, [dict(name="p_wide", smoothing=2.0, **wide), dict(name="p_wsized", radius=r, **wide),
+                     dict(name="p_wfour", smoothing=4.0, **wide)])
+    assert abs(b["p_wfour"] - b["p_wsized"]) < 1e-5 * abs(b["p_wfour"]), b
+    assert abs(b["p_wide"] - b["p_wsized"]) > 1e-3 * abs(b["p_wide"]), b
 
 
 def test_keep_every_kth_step():
@@ -111,6 +135,12 @@ def test_columns_and_flat():
      "probes.0.smoothing = 2.0: a water_level gauge reads a whole column at x; give x only"),
     (dict(name="a", kind="pressure", x=0.1, y=0.1, smoothing=0.0),
      "probes.0.smoothing = 0.0: expected a positive number"),
+    (dict(name="a", kind="water_level", x=0.1, radius=0.05),
+     "probes.0.radius = 0.05: a water_level gauge reads a whole column at x; give x only"),
+    (dict(name="a", kind="pressure", x=0.1, y=0.1, smoothing=2.0, radius=0.05),
+     "probes.0.radius = 0.05: give smoothing (in units of the case's h) or radius (m), not both"),
+    (dict(name="a", kind="velocity", x=0.1, y=0.1, radius=-1.0),
+     "probes.0.radius = -1.0: expected a positive number"),
     (dict(name="a", kind="water_level", x=0.8), "probes.0.x = 0.8: outside the tank (0..0.5 m)"),
     (dict(name="a", kind="velocity", x=0.1, y=0.9), "probes.0.y = 0.9: outside the tank (0..0.7 m)"),
     (dict(name="a", kind="water_level", x=-0.1), "probes.0.x = -0.1: expected a number >= 0"),
