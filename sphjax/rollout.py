@@ -15,8 +15,12 @@ import numpy as np
 
 from . import neighbors
 from .state import Phase, State
+from .step import NEIGHBORS
 
 MAX_REALLOCATIONS = 6
+# A checkpointed step saves its neighbour indices (step.saved_indices), so the backward pass
+# recomputes the step's rates but not its list rebuild.
+SAVE_NEIGHBORS = jax.checkpoint_policies.save_only_these_names(NEIGHBORS)
 
 
 class Unstable(RuntimeError):
@@ -37,7 +41,7 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
     prime = getattr(step, "prime", None)
     if prime is not None:
         state = prime(state, params, nbrs)
-    body_step = jax.checkpoint(step) if checkpoint else step
+    body_step = jax.checkpoint(step, policy=SAVE_NEIGHBORS) if checkpoint else step
 
     def body(carry, k):
         st, nb, rep = carry

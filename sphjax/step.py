@@ -6,9 +6,12 @@ fluid rows; boundary rows follow their prescribed motion (walls fixed, the gate 
 """
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 
 from . import boundaries, integrate, pairs as pairs_mod
 from .neighbors import NeighborSearch
@@ -177,7 +180,7 @@ def make_step(scene, particles, *, axis_name=None):
 
     def step(state: State, params, nbrs):
         state = prime(state, params, nbrs)  # only a lone call's: rollouts prime before the scan
-        nbrs = search.update(state.position, nbrs, axis_name)
+        nbrs = saved_indices(search.update(state.position, nbrs, axis_name))
         active = state.active
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
         f = lambda yy, t: rates(yy, t, params, nbrs)
@@ -227,6 +230,18 @@ def make_step(scene, particles, *, axis_name=None):
 
     step.prime = prime
     return step
+
+
+NEIGHBORS = "neighbors"  # the name of the list's indices for a checkpoint policy (rollout.py)
+
+
+def saved_indices(nbrs):
+    """The list with its index arrays named NEIGHBORS (jax.ad_checkpoint.checkpoint_name): a
+    checkpointed step that saves them does not rebuild the list again in the backward pass."""
+    named = {k: checkpoint_name(getattr(nbrs, k), NEIGHBORS)
+             for k in ("idx", "wall_rows", "wall_idx", "wet_rows", "wet_idx")
+             if getattr(nbrs, k, None) is not None}
+    return dataclasses.replace(nbrs, **named)
 
 
 def parking_positions(scene):
