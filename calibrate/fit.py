@@ -1,6 +1,7 @@
 """Fit driver: chosen Params fields (log-space, bounded) fitted to observations by
 Levenberg-Marquardt (residual Jacobian exact, by jax.jacfwd, or by batched forward differences,
-or chosen between them as the fit goes: calibrate/jacobian.py) or Adam (jax.value_and_grad),
+or chosen between them as the fit goes: calibrate/jacobian.py) or Adam (its gradient by
+forward mode up to FORWARD_GRAD_MAX parameters, by reverse mode, jax.value_and_grad, above),
 with the Gauss-Newton covariance at the optimum, a global first guess on a vmapped grid
 (`global_start`) and a loss landscape.
 
@@ -18,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sphjax import case
+from sphjax import case, neighbors
 from sphjax.case import CaseError
 from sphjax.ensemble import AXIS, PARAM_KEYS
 from sphjax.probes import make_probes
@@ -31,6 +32,11 @@ MAX_REJECTED = 5  # LM stops after this many rejected trial steps in a row (damp
 FTOL = 1e-2  # LM stops when two accepted steps in a row each lower the cost by less than this
 BROYDEN = 4  # accepted steps on rank-1 updates between computed Jacobians
 GROW, GROW_ATTEMPTS = 1.25, 3  # neighbour capacity growth on an overflow, and how often
+# Adam's gradient by forward mode up to this many parameters, by reverse mode above: on the lab
+# case (dp 0.02, 0.2 s, 2-core CPU) value_and_grad cost 6.5 forward runs by reverse mode
+# (checkpointed), 4.1 by forward mode with two tangents (BENCHMARKS.md "Gradient cost"); a
+# tangent costs ~1.5 forward runs, so forward mode stays ahead up to three parameters.
+FORWARD_GRAD_MAX = 3
 
 
 class FitError(RuntimeError):
@@ -131,7 +137,22 @@ class Fit:
         self._res_batch_fn = jax.jit(self._residuals_batch)
         self._jac_ad_fn = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
         self._jvp_fn = jax.jit(lambda z, v: jax.jvp(self._residuals, (z,), (v,), has_aux=True))
-        self._vg_fn = jax.jit(jax.value_and_grad(self._cost_aux, has_aux=True))
+        self._vg_fn = jax.jit(self._value_and_grad_forward if len(self.fields) <= FORWARD_GRAD_MAX
+                              else jax.value_and_grad(self._cost_aux, has_aux=True))
+
+    @property
+    def gradient_mode(self) -> str:
+        """How Adam's gradient is computed (FORWARD_GRAD_MAX)."""
+        return ("forward mode (jax.jvp, one tangent per parameter)"
+                if len(self.fields) <= FORWARD_GRAD_MAX else "reverse mode (jax.value_and_grad)")
+
+    def _value_and_grad_forward(self, z):
+        """((cost, aux), grad) as jax.value_and_grad gives it, by forward mode: one tangent per
+        parameter, vmapped through one rollout (no checkpoint, no per-step memory)."""
+        basis = jnp.eye(z.shape[0], dtype=z.dtype)
+        cost, dcost, aux = jax.vmap(
+            lambda v: jax.jvp(self._cost_aux, (z,), (v,), has_aux=True))(basis)
+        return (cost[0], jax.tree.map(lambda a: a[0], aux)), dcost
 
     def _call(self, fn, aux_of, *args):
         for attempt in range(GROW_ATTEMPTS + 1):
@@ -142,11 +163,17 @@ class Fit:
                 raise FitError(f"neighbour list still overflows at {self.model.capacity} slots: "
                                f"--set neighbors.capacity_multiplier=3")
             old = self.model.capacity
-            self.capacity_multiplier *= GROW
-            self.model.allocate(self.capacity_multiplier)
+            if neighbors.sublists_only(aux_of(out)["overflow"]):
+                self.model.grow_sublists()   # the wall rows ran out, not the slots: K stays
+                self.log(f"  the list's wall sub-lists ran out: grown to "
+                         f"{neighbors.describe(self.model.nbrs0)}, evaluation redone (compiles "
+                         f"again)")
+            else:
+                self.capacity_multiplier *= GROW
+                self.model.allocate(self.capacity_multiplier)
+                self.log(f"  neighbour list overflowed: {old} -> {self.model.capacity} slots per "
+                         f"particle, evaluation redone (compiles again)")
             self._compile()
-            self.log(f"  neighbour list overflowed: {old} -> {self.model.capacity} slots per "
-                     f"particle, evaluation redone (compiles again)")
 
     def _res(self, z):
         """(r, (pred, aux)) at z: one forward run."""
@@ -379,7 +406,7 @@ class Fit:
                        params=[float(v) for v in self.to_params(z)], accepted=bool(accepted),
                        jacobian=(rec_j or dict(used=mode, reason="kept: the Jacobian at this "
                                                "point, after a rejected step"))
-                       if method == "lm" else dict(used="ad", reason="adam: jax.value_and_grad"))
+                       if method == "lm" else dict(used="ad", reason="adam: " + self.gradient_mode))
             hist.append(rec)
             took = time.perf_counter() - t_it
             took_all.append(took)

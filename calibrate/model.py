@@ -97,6 +97,10 @@ class ForwardModel:
             self.nbrs0 = self.search.allocate(self.state0.position, extra_capacity=extra)
         self.capacity = int(self.nbrs0.idx.shape[1])
 
+    def grow_sublists(self):
+        """Twice the rows of the list's sub-lists and 4 more slots, K kept (their own overflow)."""
+        self.nbrs0 = self.search.grow_sublists(self.nbrs0)
+
     def observables(self, state, params):
         nf, dp = self.scene.n_fluid, self.scene.dp
         pos = state.position[:nf]

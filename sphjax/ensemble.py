@@ -20,7 +20,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import case
+from . import case, neighbors
 from .case import CaseError
 from .rollout import MAX_REALLOCATIONS, Unstable, describe_bad, initial_state, scan_steps
 from .step import make_step, neighbor_search
@@ -133,7 +133,8 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     one process (jax.process_index() == 0) write files. One neighbour capacity serves the
     batch; an overflow in any member reallocates for all and redoes the chunk. Returns a
     summary: final_states (host, B members), sharded_states (on the devices, padded rows
-    included), local_members (the member indices this process computed), devices, processes.
+    included), local_members (the member indices this process computed), devices, processes,
+    reallocations and neighbor_capacity (K at the end).
     """
     n_b = int(jax.tree.leaves(params)[0].shape[0])
     mesh = mesh or ensemble_mesh()
@@ -173,9 +174,14 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
                 break
             if attempt > MAX_REALLOCATIONS:
                 raise RuntimeError("neighbour list still overflows after reallocations")
+            # one member's list for all (each rebuilds from it where it has moved past the skin)
             worst = int(np.argmax(rep["occupancy"]))
-            one = search.allocate(jnp.asarray(to_host(states.position)[worst]),
-                                  extra_capacity=8 * attempt)
+            if neighbors.sublists_only(rep["overflow"]):  # K and the cell list were enough
+                one = search.grow_sublists(jax.tree.map(lambda a: jnp.asarray(a[worst]),
+                                                        to_host(nbrs)))
+            else:
+                one = search.allocate(jnp.asarray(to_host(states.position)[worst]),
+                                      extra_capacity=8 * attempt)
             nbrs = shard(_stack(one, n_pad), mesh)
             if k == 1:
                 states = prime(states0, params, nbrs)
@@ -203,5 +209,5 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
                     for i in range(*s.index[0].indices(n_pad)) if i < n_b})
     return dict(members=n_b, devices=int(mesh.devices.size), processes=jax.process_count(),
                 local_members=local, wall_s=wall, first_chunk_s=first_s,
-                reallocations=n_realloc, final_states=_rows(to_host(states), n_b),
-                sharded_states=states)
+                reallocations=n_realloc, neighbor_capacity=int(nbrs.idx.shape[-1]),
+                final_states=_rows(to_host(states), n_b), sharded_states=states)

@@ -23,7 +23,9 @@ walls' pressure, continuity and friction) are summed over those rows only (step.
 every other row has no boundary neighbour in its list, so its wall terms are exactly zero; on
 the dam break at dp 0.02 this is ~1.2x per step. The rows have their own capacity (sized at
 allocation with headroom), and outgrowing it sets an overflow bit of its own, which every
-check of the list sees like a full row (`Neighbors.did_buffer_overflow`).
+check of the list sees like a full row (`Neighbors.did_buffer_overflow`); rollouts, fits and
+ensembles then grow only the sub-lists (`NeighborSearch.grow_sublists`, `sublists_only`) and
+keep K.
 """
 from __future__ import annotations
 
@@ -113,7 +115,9 @@ class NeighborSearch:
         want += (-want) % 8  # (never below the list it grows from)
         if want != k:
             nbrs = self._fn().allocate(self._shift(position), extra_capacity=want - k)
-        return self._host_sublists(Neighbors(**_base_fields(nbrs)), extra_capacity, grow_from)
+        outgrow = (grow_from if grow_from is not None and grow_from.error.code & SUBLIST_OVERFLOW
+                   else None)
+        return self._host_sublists(Neighbors(**_base_fields(nbrs)), extra_capacity, outgrow)
 
     def grow(self, position, nbrs, overflowed, attempt: int):
         """The list to redo a chunk with: nbrs was the chunk's list (of `position`, its start),
@@ -122,16 +126,21 @@ class NeighborSearch:
         cell list) and only its sub-lists are rebuilt, with twice the rows and 4 more slots."""
         if overflowed.error.code & (PEC.NEIGHBOR_LIST_OVERFLOW | PEC.CELL_LIST_OVERFLOW):
             return self.allocate(position, extra_capacity=8 * attempt, grow_from=overflowed)
-        return self._host_sublists(nbrs, 0, overflowed)
+        return self.grow_sublists(nbrs, overflowed)
+
+    def grow_sublists(self, nbrs, outgrow=None):
+        """nbrs (its K, its cell list) with its sub-lists rebuilt on the host from its own idx,
+        with at least twice the rows and 4 more slots of outgrow's (default: nbrs's own)."""
+        return self._host_sublists(nbrs, 0, nbrs if outgrow is None else outgrow)
 
     def _sublist_kinds(self, n: int):
         """(name, first row, end row, which neighbours) of each sub-list, for a list of N = n."""
         nf = self.n_fluid
         return (("wall", 0, nf, lambda j: (j >= nf) & (j < n)), ("wet", nf, n, lambda j: j < nf))
 
-    def _host_sublists(self, nbrs, extra_capacity, grow_from):
+    def _host_sublists(self, nbrs, extra_capacity, outgrow):
         """nbrs with its sub-lists built on the host (numpy: nothing to compile), sized with
-        headroom (and grown where grow_from's ran out)."""
+        headroom (and outgrowing outgrow's: None, or a list whose sub-lists ran out)."""
         n, nf = nbrs.idx.shape[0], self.n_fluid
         if not 0 < nf < n:
             return nbrs
@@ -143,8 +152,8 @@ class NeighborSearch:
             width = min(hi - lo, 64 * int(np.ceil(w / 64)))
             slots = per_row.max() + 2 + int(extra_capacity)
             slots = min(idx.shape[1], 4 * int(np.ceil(slots / 4)))
-            old = getattr(grow_from, name + "_idx", None)
-            if old is not None and grow_from.error.code & SUBLIST_OVERFLOW:
+            old = getattr(outgrow, name + "_idx", None)
+            if old is not None:
                 width = max(width, min(hi - lo, 2 * old.shape[0]))
                 slots = max(slots, min(idx.shape[1], old.shape[1] + 4))
             if name == "wall" and width > SUBLIST_MAX_SHARE * nf:
@@ -282,6 +291,13 @@ def describe(nbrs) -> str:
         text += (f" (wall rows {nbrs.wall_idx.shape[0]} x {nbrs.wall_idx.shape[1]}, "
                  f"wet rows {nbrs.wet_idx.shape[0]} x {nbrs.wet_idx.shape[1]})")
     return text
+
+
+def sublists_only(code) -> bool:
+    """True when an overflow code (Neighbors.did_buffer_overflow, host side; any shape: the
+    codes of a batch) says that only sub-lists ran out: the list's K and cell list are enough."""
+    code = int(np.bitwise_or.reduce(np.asarray(code, np.int64).ravel()))
+    return code == SUBLIST_OVERFLOW
 
 
 def overflowed(nbrs) -> bool:

@@ -81,3 +81,37 @@ def test_a_blown_up_jacobian_stops_the_fit_naming_the_parameter():
         fit._check_jacobian(np.array([[0.3, 1.8e17], [1.0, 0.0]]), "ad")
     with pytest.raises(FitError, match=r"not finite for sediment\.K\): narrow the bounds"):
         fit._check_jacobian(np.array([[np.nan, 1.0], [1.0, 0.0]]), "fd")
+
+
+class _StubModel:
+    """The part of a ForwardModel that an overflow touches, counting what the fit asks."""
+
+    def __init__(self):
+        self.capacity, self.grown, self.allocated = 32, 0, []
+        self.nbrs0 = type("L", (), {"idx": np.zeros((4, 32))})()
+
+    def grow_sublists(self):
+        self.grown += 1
+
+    def allocate(self, multiplier):
+        self.allocated.append(multiplier)
+        self.capacity = 8 * int(np.ceil(32 * multiplier / 8))
+
+
+@pytest.mark.parametrize("codes, sublists", [
+    ([16, 0], True),                      # only a sub-list ran out: K stays, sub-lists grow
+    ([1, 0], False),                      # a full row: K grows
+    ([np.array([0, 16, 16]), 0], True),   # a batch (finite differences), sub-lists only
+    ([np.array([16, 1, 0]), 0], False),   # a batch where one member's row is full
+])
+def test_an_overflow_grows_what_ran_out_and_redoes_the_evaluation(codes, sublists):
+    fit = Fit.__new__(Fit)
+    fit.model, fit.capacity_multiplier, said = _StubModel(), 1.0, []
+    fit.log, fit._compile = said.append, lambda: None
+    left = iter(codes)
+    fit._stub = lambda: ("result", {"overflow": np.asarray(next(left))})
+    assert fit._call("_stub", lambda o: o[1])[0] == "result"
+    assert fit.model.grown == (1 if sublists else 0)
+    assert fit.model.allocated == ([] if sublists else [1.25])
+    assert fit.model.capacity == (32 if sublists else 40)
+    assert len(said) == 1 and ("sub-lists ran out" in said[0]) == sublists

@@ -99,3 +99,23 @@ def test_global_start_finds_the_basin_of_a_rough_cost():
     assert np.linalg.norm(corner - z_star) > 0.5          # stuck in a ripple away from z*
     found = lm(np.log(start["best"]))
     np.testing.assert_allclose(found, z_star, atol=1e-3)
+
+
+def test_adams_forward_mode_gradient_equals_reverse_mode(small_fit):
+    """Adam's value_and_grad by forward mode (two parameters <= FORWARD_GRAD_MAX) is the
+    reverse-mode one: the same cost and predictions, the gradient to float32 round-off."""
+    import jax
+
+    from calibrate.fit import FORWARD_GRAD_MAX
+
+    fit = small_fit
+    assert len(fit.fields) <= FORWARD_GRAD_MAX and fit.gradient_mode.startswith("forward")
+    z = fit.to_z(2 * np.array(list(TRUTH.values())))
+    (c_f, (pred_f, aux_f)), g_f = fit._vg(z)
+    (c_r, (pred_r, aux_r)), g_r = jax.jit(jax.value_and_grad(fit._cost_aux, has_aux=True))(z)
+    # float32: the two programs sum in different orders (the cost is a small difference)
+    np.testing.assert_allclose(float(c_f), float(c_r), rtol=1e-4)
+    np.testing.assert_allclose(np.asarray(pred_f), np.asarray(pred_r), rtol=1e-5)
+    assert bool(aux_f["unstable"]) == bool(aux_r["unstable"]) is False
+    assert np.all(np.abs(np.asarray(g_r)) > 0)
+    np.testing.assert_allclose(np.asarray(g_f), np.asarray(g_r), rtol=2e-3)

@@ -31,6 +31,25 @@ def test_each_member_equals_its_single_run():
     assert not np.allclose(out["final_states"].position[0], out["final_states"].position[1])
 
 
+def test_a_sublist_overflow_in_an_ensemble_keeps_k_and_a_member_its_single_run(x64):
+    """The coarse dam break spreads over its floor: near t = 0.55 s the wall rows outgrow their
+    sub-list (K is enough). The batch grows only the sub-lists (here past their share of the
+    rows, so it drops them) and redoes the chunk; a member still equals its single run (float64:
+    over 0.6 s float32 round-off grows to mm)."""
+    cfgs, _, _ = ensemble.members("cases/dam_break.toml",
+                                  ["dp=0.05", "t_end=0.6", "output_interval=0.1",
+                                   'precision="float64"'],
+                                  [ensemble.parse_vary("eps_xsph=0.3,0.5")])
+    scene, particles, params = ensemble.batch(cfgs)
+    out = ensemble.simulate_ensemble(scene, particles, params, progress=False)
+    single = rollout.simulate(scene, particles, jax.tree.map(lambda x: x[1], params),
+                              progress=False)
+    assert out["reallocations"] >= 1 and single["reallocations"] >= 1
+    assert out["neighbor_capacity"] == single["neighbor_capacity"] == 32  # only sub-lists grew
+    np.testing.assert_allclose(np.asarray(out["final_states"].position[1]),
+                               np.asarray(single["final_state"].position), rtol=0, atol=1e-8)
+
+
 def test_vary_parsing_and_refusals():
     assert ensemble.parse_vary("gate.speed=0.2:1.2:6")[1] == list(np.linspace(0.2, 1.2, 6))
     assert np.allclose(ensemble.parse_vary("sediment.mu_B=log:1e-3:1e-1:3")[1], [1e-3, 1e-2, 1e-1])

@@ -93,3 +93,39 @@ def test_wall_rows_list_every_boundary_neighbour_and_overflow_is_never_silent():
     crowd[:nf, 1] = rng.uniform(-0.005, 0.02, size=nf)  # all the fluid on the floor
     assert overflowed(jax.jit(s.update)(jnp.asarray(crowd), nbrs))
     assert not overflowed(s.allocate(jnp.asarray(crowd)))
+
+
+def test_a_sublist_overflow_grows_the_sublists_and_keeps_k():
+    """A tall column spread into a layer of the same density: every row keeps its ~20
+    neighbours (K is enough) but 4x the rows reach the floor, so only the sub-lists run out
+    (neighbors.sublists_only); grow_sublists (what a rollout, a fit and an ensemble do then)
+    keeps K and the cell list, doubles the rows, and the next rebuild lists every boundary
+    neighbour."""
+    import jax
+
+    from sphjax.neighbors import sublists_only
+
+    sp = 0.008
+    grid = lambda width: np.stack(np.meshgrid(np.arange(sp / 2, width, sp),  # noqa: E731
+                                              np.arange(sp / 2, 0.5, sp)), -1).reshape(-1, 2)
+    tall = grid(0.25)
+    nf = len(tall)
+    wide = grid(1.0)[np.argsort(grid(1.0)[:, 1], kind="stable")][:nf]   # the lowest rows
+    x = np.arange(-0.02, 1.02, sp)
+    walls = np.concatenate([np.stack([x, np.full(len(x), -sp / 2)], 1),
+                            np.stack([x, np.full(len(x), -1.5 * sp)], 1)])
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.015, skin=0.005, n_fluid=nf)
+    nbrs = s.allocate(jnp.asarray(np.concatenate([tall, walls])))
+    layer = np.concatenate([wide, walls])
+    spread = jax.jit(s.update)(jnp.asarray(layer), nbrs)
+    assert overflowed(spread) and sublists_only(spread.did_buffer_overflow)
+    grown = s.grow(jnp.asarray(layer), nbrs, spread, 1)
+    assert grown.idx.shape == nbrs.idx.shape and grown.cell_list_capacity == nbrs.cell_list_capacity
+    assert grown.wall_idx.shape[0] >= 2 * nbrs.wall_idx.shape[0]
+    again = jax.jit(s.update)(jnp.asarray(layer), grown)
+    assert not overflowed(again)
+    want = _wall_lists_by_hand(again, nf)
+    rows, wall_idx = np.asarray(again.wall_rows), np.asarray(again.wall_idx)
+    got = {int(r): sorted(int(j) for j in wall_idx[k] if j < len(layer))
+           for k, r in enumerate(rows) if r < len(layer)}
+    assert got == want and len(want) > nbrs.wall_idx.shape[0]
