@@ -101,21 +101,21 @@ def test_global_start_finds_the_basin_of_a_rough_cost():
     np.testing.assert_allclose(found, z_star, atol=1e-3)
 
 
-def test_adams_forward_mode_gradient_equals_reverse_mode(small_fit):
-    """Adam's value_and_grad by forward mode (two parameters <= FORWARD_GRAD_MAX) is the
-    reverse-mode one: the same cost and predictions, the gradient to float32 round-off."""
-    import jax
-
+def test_adams_forward_mode_gradient_is_the_residuals_jacobian_times_residuals(small_fit):
+    """Adam's value_and_grad by forward mode (two parameters <= FORWARD_GRAD_MAX): the cost
+    0.5 |r|^2 and its gradient J^T r, J the exact residual Jacobian LM uses (jax.jacfwd of the
+    residuals, compiled by the tests above), to float32 round-off. (Against reverse mode, the
+    jax.value_and_grad through the checkpointed rollout, it agrees to 3e-4: measured, and in
+    benchmarks/grad_cost.py.)"""
     from calibrate.fit import FORWARD_GRAD_MAX
 
     fit = small_fit
     assert len(fit.fields) <= FORWARD_GRAD_MAX and fit.gradient_mode.startswith("forward")
     z = fit.to_z(2 * np.array(list(TRUTH.values())))
-    (c_f, (pred_f, aux_f)), g_f = fit._vg(z)
-    (c_r, (pred_r, aux_r)), g_r = jax.jit(jax.value_and_grad(fit._cost_aux, has_aux=True))(z)
-    # float32: the two programs sum in different orders (the cost is a small difference)
-    np.testing.assert_allclose(float(c_f), float(c_r), rtol=1e-4)
-    np.testing.assert_allclose(np.asarray(pred_f), np.asarray(pred_r), rtol=1e-5)
-    assert bool(aux_f["unstable"]) == bool(aux_r["unstable"]) is False
-    assert np.all(np.abs(np.asarray(g_r)) > 0)
-    np.testing.assert_allclose(np.asarray(g_f), np.asarray(g_r), rtol=2e-3)
+    (cost, (pred, aux)), grad = fit._vg(z)
+    J, (r, (pred_j, _)) = fit._jac(z)
+    r, J = np.asarray(r, float), np.asarray(J, float)
+    assert not bool(aux["unstable"]) and np.all(np.abs(J.T @ r) > 0)
+    np.testing.assert_allclose(float(cost), 0.5 * r @ r, rtol=1e-4)  # float32, summed apart
+    np.testing.assert_allclose(np.asarray(pred), np.asarray(pred_j), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(grad), J.T @ r, rtol=2e-3)

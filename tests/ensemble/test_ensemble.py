@@ -37,7 +37,7 @@ def test_a_sublist_overflow_in_an_ensemble_keeps_k_and_a_member_its_single_run(x
     rows, so it drops them) and redoes the chunk; a member still equals its single run (float64:
     over 0.6 s float32 round-off grows to mm)."""
     cfgs, _, _ = ensemble.members("cases/dam_break.toml",
-                                  ["dp=0.05", "t_end=0.6", "output_interval=0.1",
+                                  ["dp=0.05", "t_end=0.6", "output_interval=0.15", "c0=35",
                                    'precision="float64"'],
                                   [ensemble.parse_vary("eps_xsph=0.3,0.5")])
     scene, particles, params = ensemble.batch(cfgs)
