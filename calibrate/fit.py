@@ -137,14 +137,19 @@ class Fit:
         self._res_batch_fn = jax.jit(self._residuals_batch)
         self._jac_ad_fn = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
         self._jvp_fn = jax.jit(lambda z, v: jax.jvp(self._residuals, (z,), (v,), has_aux=True))
-        self._vg_fn = jax.jit(self._value_and_grad_forward if len(self.fields) <= FORWARD_GRAD_MAX
+        self._vg_fn = jax.jit(self._value_and_grad_forward if self._forward_grad
                               else jax.value_and_grad(self._cost_aux, has_aux=True))
 
     @property
+    def _forward_grad(self) -> bool:
+        """Adam's gradient by forward mode (FORWARD_GRAD_MAX)."""
+        return len(self.fields) <= FORWARD_GRAD_MAX
+
+    @property
     def gradient_mode(self) -> str:
-        """How Adam's gradient is computed (FORWARD_GRAD_MAX)."""
-        return ("forward mode (jax.jvp, one tangent per parameter)"
-                if len(self.fields) <= FORWARD_GRAD_MAX else "reverse mode (jax.value_and_grad)")
+        """How Adam's gradient is computed, for the fit's record."""
+        return ("forward mode (jax.jvp, one tangent per parameter)" if self._forward_grad
+                else "reverse mode (jax.value_and_grad)")
 
     def _value_and_grad_forward(self, z):
         """((cost, aux), grad) as jax.value_and_grad gives it, by forward mode: one tangent per
@@ -162,13 +167,13 @@ class Fit:
             if attempt == GROW_ATTEMPTS:
                 raise FitError(f"neighbour list still overflows at {self.model.capacity} slots: "
                                f"--set neighbors.capacity_multiplier=3")
-            old = self.model.capacity
             if neighbors.sublists_only(aux_of(out)["overflow"]):
                 self.model.grow_sublists()   # the wall rows ran out, not the slots: K stays
                 self.log(f"  the list's wall sub-lists ran out: grown to "
                          f"{neighbors.describe(self.model.nbrs0)}, evaluation redone (compiles "
                          f"again)")
             else:
+                old = self.model.capacity
                 self.capacity_multiplier *= GROW
                 self.model.allocate(self.capacity_multiplier)
                 self.log(f"  neighbour list overflowed: {old} -> {self.model.capacity} slots per "

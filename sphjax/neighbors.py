@@ -75,6 +75,7 @@ class Neighbors(partition.NeighborList):
                                   | SUBLIST_OVERFLOW)
 
 
+SUBLISTS = ("wall_rows", "wall_idx", "wet_rows", "wet_idx")  # Neighbors' fields beyond jax-md's
 SUBLIST_HEADROOM = 1.5  # x the rows of a sub-list at allocation, + 64, + 16 per extra slot asked
 SUBLIST_MAX_SHARE = 0.4  # no sub-lists when the wall rows' room exceeds this share of the fluid
                          # rows (a slump spread on its floor: 2x slower with them, measured)
@@ -124,9 +125,9 @@ class NeighborSearch:
         overflowed the list it ended with. A full main list is reallocated with 8 more slots
         per attempt (`allocate`); when only a sub-list ran out, nbrs is kept (its K and its
         cell list) and only its sub-lists are rebuilt, with twice the rows and 4 more slots."""
-        if overflowed.error.code & (PEC.NEIGHBOR_LIST_OVERFLOW | PEC.CELL_LIST_OVERFLOW):
-            return self.allocate(position, extra_capacity=8 * attempt, grow_from=overflowed)
-        return self.grow_sublists(nbrs, overflowed)
+        if sublists_only(overflowed.did_buffer_overflow):
+            return self.grow_sublists(nbrs, overflowed)
+        return self.allocate(position, extra_capacity=8 * attempt, grow_from=overflowed)
 
     def grow_sublists(self, nbrs, outgrow=None):
         """nbrs (its K, its cell list) with its sub-lists rebuilt on the host from its own idx,
@@ -157,8 +158,8 @@ class NeighborSearch:
                 width = max(width, min(hi - lo, 2 * old.shape[0]))
                 slots = max(slots, min(idx.shape[1], old.shape[1] + 4))
             if name == "wall" and width > SUBLIST_MAX_SHARE * nf:
-                return dataclasses.replace(  # most rows touch a wall: the sums over every
-                    nbrs, wall_rows=None, wall_idx=None, wet_rows=None, wet_idx=None)  # slot
+                # most rows touch a wall: the sums over every slot
+                return dataclasses.replace(nbrs, **dict.fromkeys(SUBLISTS))
             rows, cols = _sublist_host(idx, lo, hi, other, width, slots)
             lists[name + "_rows"], lists[name + "_idx"] = jnp.asarray(rows), jnp.asarray(cols)
         return dataclasses.replace(nbrs, **lists)

@@ -14,7 +14,7 @@ import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
 from . import boundaries, integrate, pairs as pairs_mod
-from .neighbors import NeighborSearch
+from .neighbors import SUBLISTS, NeighborSearch
 from .physics import (Fields, continuity, density_diffusion, eos, pressure, rheology,
                       viscosity, xsph)
 from .state import Phase, State
@@ -239,8 +239,7 @@ def saved_indices(nbrs):
     """The list with its index arrays named NEIGHBORS (jax.ad_checkpoint.checkpoint_name): a
     checkpointed step that saves them does not rebuild the list again in the backward pass."""
     named = {k: checkpoint_name(getattr(nbrs, k), NEIGHBORS)
-             for k in ("idx", "wall_rows", "wall_idx", "wet_rows", "wet_idx")
-             if getattr(nbrs, k, None) is not None}
+             for k in ("idx",) + SUBLISTS if getattr(nbrs, k, None) is not None}
     return dataclasses.replace(nbrs, **named)
 
 
