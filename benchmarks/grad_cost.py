@@ -5,7 +5,7 @@
 Lab case, loss = eq. 26 on sediment heights at x = 0.05, 0.14 m every 0.02 s, gradient with
 respect to (mu_B, tau_B): by reverse mode through the checkpointed rollout (jax.value_and_grad)
 and by forward mode (two tangents, what `Fit` uses for Adam with up to three parameters:
-calibrate/fit.py FORWARD_GRAD_MAX). Memory: XLA's own accounting of the compiled programs
+calibrate/evaluate.py FORWARD_GRAD_MAX). Memory: XLA's own accounting of the compiled programs
 (temporary buffers), per step. The calls alternate over the repeats (medians). Prints JSON and a
 Markdown row; asserts nothing.
 """

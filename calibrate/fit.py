@@ -3,242 +3,35 @@ Levenberg-Marquardt (residual Jacobian exact, by jax.jacfwd, or by batched forwa
 or chosen between them as the fit goes: calibrate/jacobian.py) or Adam (its gradient by
 forward mode up to FORWARD_GRAD_MAX parameters, by reverse mode, jax.value_and_grad, above),
 with the Gauss-Newton covariance at the optimum, a global first guess on a vmapped grid
-(`global_start`) and a loss landscape.
+(`global_start`) and a loss landscape. The evaluations it calls (residuals, Jacobians,
+gradients, each redone on a neighbour-list overflow) are calibrate/evaluate.py's.
 
 Parameters are fitted in log-space, z = log p, and every step is projected back into the box
 [log lo, log hi] (default bounds [p0 / 100, 100 p0]). (A sigmoid map onto the box was tried
 first: a fit that touches a bound stays there, because the map's derivative vanishes; measured
-on the twin experiment, mu_B stuck at its lower bound from 1/3 of the truth.) Residuals: `eq26` r_i = w_i (pred_i - obs_i) / |obs_i|
-(the reported error is sqrt(mean r^2), eq. 26 for unit weights), `lsq` r_i = w_i (pred_i - obs_i).
+on the twin experiment, mu_B stuck at its lower bound from 1/3 of the truth.)
 """
 from __future__ import annotations
 
 import time
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sphjax import case, neighbors
 from sphjax.case import CaseError
-from sphjax.ensemble import AXIS, PARAM_KEYS
-from sphjax.probes import make_probes
 
 from . import jacobian as jac_mod, optim
-from .model import ForwardModel
+from .evaluate import FORWARD_GRAD_MAX, Evaluations, FitError
 
+__all__ = ["Fit", "FitError", "FORWARD_GRAD_MAX"]
 
 MAX_REJECTED = 5  # LM stops after this many rejected trial steps in a row (damping x 2^15)
 FTOL = 1e-2  # LM stops when two accepted steps in a row each lower the cost by less than this
 BROYDEN = 4  # accepted steps on rank-1 updates between computed Jacobians
-GROW, GROW_ATTEMPTS = 1.25, 3  # neighbour capacity growth on an overflow, and how often
-# Adam's gradient by forward mode up to this many parameters, by reverse mode above: on the lab
-# case (dp 0.02, 0.2 s, 2-core CPU) value_and_grad cost 6.5 forward runs by reverse mode
-# (checkpointed), 4.1 by forward mode with two tangents (BENCHMARKS.md "Gradient cost"); a
-# tangent costs ~1.5 forward runs, so forward mode stays ahead up to three parameters.
-FORWARD_GRAD_MAX = 3
 
 
-class FitError(RuntimeError):
-    """A fit could not go on (overflow, instability): the message says what to change."""
-
-
-class Fit:
-    def __init__(self, cfg, obs, names, *, loss="eq26", bounds=None, window=None,
-                 capacity_multiplier=None, log=print):
-        self.check_names(names)
-        if loss not in ("eq26", "lsq"):
-            raise CaseError(f"--loss {loss!r}: expected 'eq26' or 'lsq'")
-        self.cfg, self.obs, self.names, self.loss_kind = cfg, obs, list(names), loss
-        self.scene, self.particles, self.params = case.build(cfg)
-        self.fields = [PARAM_KEYS[n] for n in names]
-        dtype = jnp.dtype(self.scene.precision)
-        p0 = np.array([float(getattr(self.params, f)) for f in self.fields])
-        self.check_start(self.names, p0)
-        # bounds: [[lo, hi]] per name, or {name: [lo, hi]} for some (the rest [p0 / 100, 100 p0])
-        default = {n: [v / 100, v * 100] for n, v in zip(self.names, p0)}
-        if isinstance(bounds, dict):
-            bounds = [bounds.get(n, default[n]) for n in self.names]
-        b = np.array(bounds if bounds is not None else [default[n] for n in self.names], float)
-        self.lo, self.hi = jnp.asarray(np.log(b[:, 0]), dtype), jnp.asarray(np.log(b[:, 1]), dtype)
-        # the case's neighbour capacity (times capacity_multiplier), grown on an overflow
-        self.log = log
-        self.capacity_multiplier = capacity_multiplier or 1.0
-        self.model = ForwardModel(self.scene, self.particles, obs, window=window,
-                                  capacity_multiplier=self.capacity_multiplier,
-                                  probe_specs=cfg["probes"],
-                                  probe_sample=make_probes(cfg, self.particles))
-        self.obs_v = jnp.asarray(obs.value, dtype)
-        scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
-        self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
-        self.traces = 0  # incremented when the residual function is (re)traced
-        self._compile()
-
-    @staticmethod
-    def check_names(names):
-        allowed = ", ".join(k for k in PARAM_KEYS if k != "c0")
-        if not names:
-            raise CaseError(f"--params: expected one or more of {allowed}")
-        for n in names:
-            if n not in PARAM_KEYS or n == "c0":
-                raise CaseError(f"--params {n}: not a calibratable Params key; allowed: {allowed}")
-
-    @staticmethod
-    def check_start(names, values):
-        for n, v in zip(names, values):
-            if not v > 0:
-                raise CaseError(f"--params {n}: its case value {v:g} must be > 0 for a log-space "
-                                f"fit (start it with --set {n}=...)")
-
-    # parameter transform -------------------------------------------------------------
-    def to_params(self, z):
-        return jnp.exp(z)
-
-    def project(self, z):
-        """z clipped into the bounds' box (log-space)."""
-        return jnp.clip(z, self.lo, self.hi)
-
-    def to_z(self, p):
-        return self.project(jnp.log(jnp.asarray(p, self.lo.dtype)))
-
-    def _residuals(self, z, step=None):
-        self.traces += 1
-        p = self.to_params(z)
-        params = self.params.replace(**{f: p[i] for i, f in enumerate(self.fields)})
-        pred, aux = self.model.forward(params, step=step)
-        return self.rw * (pred - self.obs_v), (pred, aux)
-
-    def _residuals_batch(self, zs):
-        """_residuals over the rows of zs in one vmapped rollout, whose members rebuild their
-        neighbour lists together (one lax.cond for the batch, as in sphjax.ensemble)."""
-        one = lambda z: self._residuals(z, step=self.model.step_batched)  # noqa: E731
-        return jax.vmap(one, axis_name=AXIS)(zs)
-
-    def _residuals_with_r(self, z):
-        r, aux = self._residuals(z)
-        return r, (r, aux)
-
-    def _cost_aux(self, z):
-        r, aux = self._residuals(z)
-        return 0.5 * jnp.sum(r * r), aux
-
-    def error(self, r) -> float:
-        """eq. 26 (for loss='eq26') or the RMS residual."""
-        return float(jnp.sqrt(jnp.mean(r * r)))
-
-    @staticmethod
-    def _check(aux, what):
-        if bool(np.any(np.asarray(aux["unstable"]))):
-            raise FitError(f"the rollout went unstable during the {what}: narrow the bounds")
-
-    # evaluations: each grows the neighbour list and redoes itself on an overflow ------------
-    def _compile(self):
-        self._res_fn = jax.jit(self._residuals)
-        self._res_batch_fn = jax.jit(self._residuals_batch)
-        self._jac_ad_fn = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
-        self._jvp_fn = jax.jit(lambda z, v: jax.jvp(self._residuals, (z,), (v,), has_aux=True))
-        self._vg_fn = jax.jit(self._value_and_grad_forward if self._forward_grad
-                              else jax.value_and_grad(self._cost_aux, has_aux=True))
-
-    @property
-    def _forward_grad(self) -> bool:
-        """Adam's gradient by forward mode (FORWARD_GRAD_MAX)."""
-        return len(self.fields) <= FORWARD_GRAD_MAX
-
-    @property
-    def gradient_mode(self) -> str:
-        """How Adam's gradient is computed, for the fit's record."""
-        return ("forward mode (jax.jvp, one tangent per parameter)" if self._forward_grad
-                else "reverse mode (jax.value_and_grad)")
-
-    def _value_and_grad_forward(self, z):
-        """((cost, aux), grad) as jax.value_and_grad gives it, by forward mode: one tangent per
-        parameter, vmapped through one rollout (no checkpoint, no per-step memory)."""
-        basis = jnp.eye(z.shape[0], dtype=z.dtype)
-        cost, dcost, aux = jax.vmap(
-            lambda v: jax.jvp(self._cost_aux, (z,), (v,), has_aux=True))(basis)
-        return (cost[0], jax.tree.map(lambda a: a[0], aux)), dcost
-
-    def _call(self, fn, aux_of, *args):
-        for attempt in range(GROW_ATTEMPTS + 1):
-            out = getattr(self, fn)(*args)
-            if not bool(np.any(np.asarray(aux_of(out)["overflow"]))):
-                return out
-            if attempt == GROW_ATTEMPTS:
-                raise FitError(f"neighbour list still overflows at {self.model.capacity} slots: "
-                               f"--set neighbors.capacity_multiplier=3")
-            if neighbors.sublists_only(aux_of(out)["overflow"]):
-                self.model.grow_sublists()   # the wall rows ran out, not the slots: K stays
-                self.log(f"  the list's wall sub-lists ran out: grown to "
-                         f"{neighbors.describe(self.model.nbrs0)}, evaluation redone (compiles "
-                         f"again)")
-            else:
-                old = self.model.capacity
-                self.capacity_multiplier *= GROW
-                self.model.allocate(self.capacity_multiplier)
-                self.log(f"  neighbour list overflowed: {old} -> {self.model.capacity} slots per "
-                         f"particle, evaluation redone (compiles again)")
-            self._compile()
-
-    def _res(self, z):
-        """(r, (pred, aux)) at z: one forward run."""
-        return self._call("_res_fn", lambda o: o[1][1], z)
-
-    def _res_batch(self, zs):
-        """(r (B, n), (pred, aux)) at the rows of zs: one batched rollout."""
-        return self._call("_res_batch_fn", lambda o: o[1][1], jnp.asarray(zs, self.lo.dtype))
-
-    def _jac(self, z):
-        """(J, (r, (pred, aux))): the exact Jacobian by jax.jacfwd."""
-        return self._call("_jac_ad_fn", lambda o: o[1][1][1], z)
-
-    def _vg(self, z):
-        return self._call("_vg_fn", lambda o: o[0][1][1], z)
-
-    def _cost(self, z):
-        """0.5 |r|^2 at a trial point; inf where the rollout went unstable (a flagged evaluation,
-        which LM rejects)."""
-        r, (pred, aux) = self._res(z)
-        self._trial = (r, pred)   # the residual at the new point, once LM accepts it
-        return jnp.where(jnp.asarray(aux["unstable"]), jnp.inf, 0.5 * jnp.sum(r * r))
-
-    def _jvp(self, z, v):
-        """(r, J v, (pred, aux)): the exact derivative along one direction v (one tangent)."""
-        return self._call("_jvp_fn", lambda o: o[2][1], z, jnp.asarray(v, self.lo.dtype))
-
-    def _jac_fd(self, z, step=jac_mod.FD_STEP, log=None, central=False):
-        """Finite-difference Jacobian in log-space (forward: k + 1 runs; central: 2k + 1), the
-        runs as one batched rollout. Returns (J, (r, (pred, aux))) at z, as _jac does."""
-        t0 = time.perf_counter()
-        zs = jac_mod.stencil(np.asarray(z, float), step, central)
-        rb, (pb, aux) = self._res_batch(zs)
-        self._check(aux, "finite-difference Jacobian")
-        r, J = jac_mod.from_stencil(rb, step, central)
-        (log or self.log)(f"  finite-difference Jacobian: {len(zs)} runs in one batch, "
-                          f"{time.perf_counter() - t0:.0f} s")
-        one = lambda a: a[0]  # noqa: E731
-        return (jnp.asarray(J, self.lo.dtype),
-                (jnp.asarray(r, self.lo.dtype), (pb[0], jax.tree.map(one, aux))))
-
-    def _check_jacobian(self, J, jacobian):
-        if jac_mod.usable(J):
-            return
-        a = np.abs(np.asarray(J, float))
-        worst = [n for n, col in zip(self.names, a.T) if not np.all(np.isfinite(col))
-                 or col.max() > jac_mod.MAX_SENSITIVITY]
-        size = "not finite" if not np.all(np.isfinite(a)) else f"up to {a.max():.3g}"
-        hint = ("the exact derivative of this rollout has blown up: use --jacobian auto or fd, "
-                "a shorter --window or a lower sediment.mu_max" if jacobian == "ad"
-                else "narrow the bounds")
-        raise FitError(f"the residual Jacobian is unusable (d r / d log p {size} for "
-                       f"{', '.join(worst)}): {hint}")
-
-    def _errors(self, zs):
-        """The error (sqrt mean r^2) of each row of zs from one batched rollout; NaN where the
-        member went unstable or gave no finite error."""
-        rb, (_, aux) = self._res_batch(zs)
-        e = np.sqrt(np.mean(np.asarray(rb, float) ** 2, axis=1))
-        return np.where(np.asarray(aux["unstable"], bool) | ~np.isfinite(e), np.nan, e)
+class Fit(Evaluations):
+    """A fit of `names` (Params keys) to `obs`; Fit(cfg, obs, names, ...) as Evaluations."""
 
     # the first guess -----------------------------------------------------------------------
     def global_start(self, n=None, batch=8, log=None):

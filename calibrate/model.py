@@ -7,7 +7,7 @@ and the case's probes (`sphjax.probes`, the `probe:<column>` quantities; at the 
 short pressure peak needs a short output_interval).
 The neighbour list is allocated outside the differentiated function with the case's headroom;
 every evaluation returns its overflow flag, and the fit driver grows the list and redoes the
-evaluation (calibrate/fit.py). (A fixed 2x headroom once cost every evaluation 2.6x: the pair
+evaluation (calibrate/evaluate.py). (A fixed 2x headroom once cost every evaluation 2.6x: the pair
 terms stream every slot.) `step_batched` is the step for a batch of Params in one vmapped
 rollout (axis sphjax.ensemble.AXIS), whose members rebuild their neighbour lists together.
 """

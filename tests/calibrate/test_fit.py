@@ -1,5 +1,5 @@
 """Calibration: optimisers on a known problem, one compiled function for every iteration, and a
-small twin experiment on the lab case (two parameters, coarse, float64), a blown-up Jacobian refused."""
+small twin experiment on the lab case (two parameters, coarse), a blown-up Jacobian refused."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -49,11 +49,12 @@ def test_lm_stalls_at_a_minimum_and_not_far_from_it():
     assert not bool(accepted) and not optim.stalled(st, float(cost(z)), 0.01)
 
 
-def test_twin_two_parameters_recovers_truth_without_retrace(x64):
+def test_twin_two_parameters_recovers_truth_without_retrace():
     """The twin experiment, small: both Bingham-Cross parameters from 3x the truth, with the
-    default --jacobian auto, which keeps the exact Jacobian on this smooth rollout."""
-    cfg = case.load("lab_gate", ["dp=0.025", "t_end=0.12", f"sediment.mu_max={CAP}",
-                                 'precision="float64"'])
+    default --jacobian auto, which keeps the exact Jacobian on this smooth rollout. (float32 at
+    notebooks/calibration.ipynb's settings, so the notebook's run finds these compiled programs
+    in the suite's compilation cache, tests/conftest.py.)"""
+    cfg = case.load("lab_gate", ["dp=0.025", "t_end=0.12", f"sediment.mu_max={CAP}"])
     obs = synthetic(cfg, truth=TRUTH)
     truth = np.array(list(TRUTH.values()))
     fit = Fit(cfg, obs, list(TRUTH), bounds=BOUNDS)
