@@ -1,20 +1,47 @@
 """Cost of one value_and_grad of a calibration loss relative to one forward rollout, and memory.
 
-    python benchmarks/grad_cost.py [--dp 0.02] [--t-end 0.2] [--x64]
+    python benchmarks/grad_cost.py [--dp 0.02] [--t-end 0.2] [--x64] [--fusions]
 
 Lab case, loss = eq. 26 on sediment heights at x = 0.05, 0.14 m every 0.02 s, gradient with
 respect to (mu_B, tau_B): by reverse mode through the checkpointed rollout (jax.value_and_grad)
 and by forward mode (two tangents, what `Fit` uses for Adam with up to three parameters:
 calibrate/evaluate.py FORWARD_GRAD_MAX). Memory: XLA's own accounting of the compiled programs
 (temporary buffers), per step. The calls alternate over the repeats (medians). Prints JSON and a
-Markdown row; asserts nothing.
+Markdown row; asserts nothing. --fusions: instead of timing, the number of XLA fusions in each
+compiled loop body (the step's is the largest; reverse mode has a forward and a backward sweep)
+of the forward, one tangent, the fit's tangents and reverse mode: what the time follows here.
 """
 import argparse
+import collections
 import json
+import re
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+
+
+def loop_fusions(hlo: str):
+    """Fusions in each while-loop body of compiled HLO text, largest first, and the root ops'
+    names (op_name metadata) of the largest body's fusions, counted."""
+    comps, cur = {}, None
+    for line in hlo.split("\n"):
+        m = re.match(r"^(?:ENTRY )?%?(\S+) .*\{$", line)
+        if m and not line.startswith(" "):
+            cur = comps.setdefault(m.group(1), [])
+        elif cur is not None and line.startswith("  "):
+            cur.append(line)
+    bodies = {m.group(1) for lines in comps.values() for x in lines
+              if (m := re.search(r" while\(.*body=%?([\w.\-]+)", x))}
+    count = {b: sum(" fusion(" in x for x in comps[b]) for b in bodies}
+    roots = collections.Counter()
+    for x in comps[max(count, key=count.get)] if count else []:
+        if (m := re.search(r" fusion\(.*calls=%?([\w.\-]+)", x)):
+            root = next(r for r in comps[m.group(1)] if "ROOT" in r)
+            op = re.search(r'op_name="([^"]+)"', root)
+            roots[op.group(1).rsplit("/", 1)[-1] if op else "?"] += 1
+    return sorted(count.values(), reverse=True), dict(roots.most_common(8))
 
 
 def main():
@@ -23,6 +50,7 @@ def main():
     ap.add_argument("--t-end", type=float, default=0.2)
     ap.add_argument("--x64", action="store_true")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--fusions", action="store_true")
     a = ap.parse_args()
     if a.x64:
         jax.config.update("jax_enable_x64", True)
@@ -38,6 +66,13 @@ def main():
     fns = dict(forward=jax.jit(lambda z: fit._cost_aux(z)[0]),
                reverse=jax.jit(jax.value_and_grad(fit._cost_aux, has_aux=True)),
                forward_mode=jax.jit(fit._value_and_grad_forward))
+    if a.fusions:
+        fns["one_tangent"] = jax.jit(lambda z: jax.jvp(lambda z: fit._cost_aux(z)[0], (z,),
+                                                       (jnp.ones_like(z),)))
+        for k, f in fns.items():
+            bodies, roots = loop_fusions(f.lower(z).compile().as_text())
+            print(json.dumps(dict(program=k, loop_body_fusions=bodies, step_fusion_roots=roots)))
+        return
     def once(f):
         t0 = time.perf_counter()
         jax.block_until_ready(f(z))
