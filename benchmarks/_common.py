@@ -1,4 +1,5 @@
-"""Shared by the benchmark scripts: timing a compiled call and printing the Markdown table."""
+"""Shared by the benchmark scripts: timing compiled calls (alone or in alternated rounds), a
+compiled chunk of steps, and printing the Markdown table."""
 import json
 import time
 
@@ -17,6 +18,34 @@ def time_call(f, *args, repeats: int = 3):
         jax.block_until_ready(f(*args))
         runs.append(time.perf_counter() - t0)
     return first, float(np.median(runs))
+
+
+def alternated(calls, rounds: int):
+    """{name: [seconds of each round]}: every round calls each of `calls` (name -> a function of
+    no arguments) once, in turn, so that a slow spell of the machine falls on all of them alike."""
+    times = {k: [] for k in calls}
+    for _ in range(rounds):
+        for k, call in calls.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(call())
+            times[k].append(time.perf_counter() - t0)
+    return times
+
+
+def compiled_chunk(scene, particles, params, steps: int):
+    """(call, nbrs): `steps` steps of the scene from its initial state (a one-evaluation scheme's
+    first rates taken before, outside the timing) as one compiled lax.scan, compiled here;
+    call() runs it again from the same state. nbrs: the neighbour list it starts from."""
+    from sphjax import rollout
+    from sphjax.step import make_step, neighbor_search
+
+    step = make_step(scene, particles)
+    state = rollout.initial_state(scene, particles)
+    nbrs = neighbor_search(scene).allocate(state.position)
+    state = step.prime(state, params, nbrs)
+    run = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, steps)[0])
+    jax.block_until_ready(run(state, params, nbrs))   # compiles
+    return (lambda: run(state, params, nbrs)), nbrs
 
 
 def print_rows(rows, columns):

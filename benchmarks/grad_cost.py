@@ -15,11 +15,11 @@ import argparse
 import collections
 import json
 import re
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _common import alternated
 
 
 def loop_fusions(hlo: str):
@@ -73,16 +73,9 @@ def main():
             bodies, roots = loop_fusions(f.lower(z).compile().as_text())
             print(json.dumps(dict(program=k, loop_body_fusions=bodies, step_fusion_roots=roots)))
         return
-    def once(f):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(z))
-        return time.perf_counter() - t0
-
-    compile_s = {k: once(f) for k, f in fns.items()}   # the first call compiles
-    runs = {k: [] for k in fns}
-    for _ in range(a.repeats):   # alternated, so that a slow spell of the machine hits all
-        for k, f in fns.items():
-            runs[k].append(once(f))
+    calls = {k: (lambda f=f: f(z)) for k, f in fns.items()}
+    compile_s = {k: v[0] for k, v in alternated(calls, 1).items()}   # the first call compiles
+    runs = alternated(calls, a.repeats)
     t = {k: float(np.median(v)) for k, v in runs.items()}
     mem = {k: f.lower(z).compile().memory_analysis() for k, f in fns.items()}
     steps = fit.model.n_frames * fit.scene.steps_per_frame

@@ -12,15 +12,12 @@ lines and a Markdown table; asserts nothing.
 """
 import argparse
 import dataclasses
-import json
 import math
-import time
 
-import jax
 import numpy as np
+from _common import alternated, compiled_chunk, emit, print_rows
 
-from sphjax import case, rollout
-from sphjax.step import make_step, neighbor_search
+from sphjax import case
 
 
 def reordered(particles, perm, n_fluid):
@@ -38,35 +35,21 @@ def main():
     a = ap.parse_args()
     scene, particles, params = case.build(case.load("dam_break", [f"dp={math.sqrt(2.0 / a.n)!r}"]))
     nf = scene.n_fluid
-    x = particles.position[:nf]
-    cell = np.floor(x / (2 * scene.h)).astype(np.int64)
+    cell = np.floor(particles.position[:nf] / (2 * scene.h)).astype(np.int64)
     orders = dict(as_built=np.arange(nf), random=np.random.default_rng(0).permutation(nf),
                   by_cell=np.lexsort((cell[:, 0], cell[:, 1])))
-    runs = {}
-    for name, perm in orders.items():
-        p = reordered(particles, perm, nf)
-        step = make_step(scene, p)
-        state = rollout.initial_state(scene, p)
-        nbrs = neighbor_search(scene).allocate(state.position)
-        state = step.prime(state, params, nbrs)
-        f = jax.jit(lambda s, nb, step=step: rollout.scan_steps(step, s, params, nb, a.steps)[0][0])
-        jax.block_until_ready(f(state, nbrs))   # compiles
-        runs[name] = (f, state, nbrs)
-    t = {k: [] for k in runs}
-    for _ in range(a.repeats):   # alternated, so that a slow spell of the machine hits all
-        for k, (f, s, nb) in runs.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(s, nb))
-            t[k].append(time.perf_counter() - t0)
-    rows = [dict(order=k, n_fluid=nf, steps=a.steps, seconds=float(np.median(v)), rounds=v,
-                 ratio=float(np.median(np.array(v) / np.array(t["as_built"])))) for k, v in t.items()]
-    for r in rows:
-        print(json.dumps(r))
-    print("\n| order | fluid particles | steps | s per chunk | fluid particle-steps/s | vs as built |")
-    print("|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['order']} | {nf:,} | {a.steps} | {r['seconds']:.3f} | "
-              f"{nf * a.steps / r['seconds']:.3g} | {r['ratio']:.2f} |")
+    calls = {k: compiled_chunk(scene, reordered(particles, perm, nf), params, a.steps)[0]
+             for k, perm in orders.items()}
+    t = alternated(calls, a.repeats)
+    rows = []
+    for k, v in t.items():
+        rows.append(dict(order=k, n_fluid=nf, steps=a.steps, seconds=float(np.median(v)),
+                         rounds=v, ratio=float(np.median(np.array(v) / np.array(t["as_built"])))))
+        emit(rows[-1])
+    print_rows(rows, [("order", lambda r: r["order"]), ("fluid particles", lambda r: f"{nf:,}"),
+                      ("steps", lambda r: str(a.steps)), ("s per chunk", lambda r: f"{r['seconds']:.3f}"),
+                      ("fluid particle-steps/s", lambda r: f"{nf * a.steps / r['seconds']:.3g}"),
+                      ("vs as built", lambda r: f"{r['ratio']:.2f}")])
 
 
 if __name__ == "__main__":

@@ -8,14 +8,11 @@ slow spell of the machine falls on all of them alike), and each row is the media
 rounds (wall clock). Prints JSON lines and a Markdown table. Asserts nothing.
 """
 import argparse
-import time
 
-import jax
 import numpy as np
-from _common import emit, print_rows
+from _common import alternated, compiled_chunk, emit, print_rows
 
-from sphjax import case, rollout
-from sphjax.step import make_step, neighbor_search
+from sphjax import case
 
 PC, VERLET = 'integrator="predictor_corrector"', 'integrator="verlet"'
 NONE, FOURTAKAS = 'physics.density_diffusion="none"', 'physics.density_diffusion="fourtakas"'
@@ -37,24 +34,15 @@ def main():
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--rounds", type=int, default=7)
     a = ap.parse_args()
-    setups = []
+    setups, calls = [], {}
     for label, name, over in SETUPS:
-        cfg = case.load(name, over)
-        scene, particles, params = case.build(cfg)
-        step = make_step(scene, particles)
-        state = rollout.initial_state(scene, particles)
-        nbrs = neighbor_search(scene).allocate(state.position)
-        run = jax.jit(lambda s, p, nb, step=step: rollout.scan_steps(step, s, p, nb, a.steps)[0])
-        jax.block_until_ready(run(state, params, nbrs))   # compile
-        setups.append((label, scene, nbrs, lambda run=run, s=state, p=params, nb=nbrs: run(s, p, nb)))
-    times = [[] for _ in setups]
-    for _ in range(a.rounds):
-        for k, (*_, call) in enumerate(setups):
-            t0 = time.perf_counter()
-            jax.block_until_ready(call())
-            times[k].append(time.perf_counter() - t0)
+        scene, particles, params = case.build(case.load(name, over))
+        calls[label], nbrs = compiled_chunk(scene, particles, params, a.steps)
+        setups.append((label, scene, nbrs))
+    times = alternated(calls, a.rounds)
     rows = []
-    for (label, scene, nbrs, _), ts in zip(setups, times):
+    for label, scene, nbrs in setups:
+        ts = times[label]
         t = float(np.median(ts))
         row = dict(setup=label, n_fluid=scene.n_fluid, capacity=int(nbrs.idx.shape[1]),
                    us_per_particle_step=1e6 * t / (a.steps * scene.n_fluid),
