@@ -16,6 +16,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from . import kernels
+from . import pairs as pairs_mod
 
 Q_MIN = 0.01
 EPS_SUPPORT = 1e-6  # of the kernel's peak W(0), see wall_pressure
@@ -83,7 +84,8 @@ def wall_support(pairs, f, n_fluid: int):
     E_k ~ 0.03 J/m (mean |v| ~ 1 cm/s). The repulsion stays as the paper's guard.
     """
     pr = f.p / (f.rho * f.rho)
-    coef = -pairs.gather(f.mass) * (pairs.own(pr) + pairs.gather(pr)) * pairs.f_wall
+    coef = pairs_mod.shared(-pairs.gather(f.mass) * (pairs.own(pr) + pairs.gather(pr))
+                            * pairs.f_wall)
     return coef * pairs.rx, coef * pairs.ry
 
 
@@ -114,5 +116,5 @@ def repulsion(pairs, normal, params, dp: float, *, two_sided=None):
     px = jnp.where(x < dp, partition(jnp.minimum(x, dp) / dp), 0.0)
     q = jnp.clip(y / dp, Q_MIN, 1.0)
     ry = params.wall_A * (1.0 - q) * jnp.reciprocal(jnp.sqrt(q))
-    mag = jnp.where(pairs.wall, px * ry, 0.0)
+    mag = pairs_mod.shared(jnp.where(pairs.wall, px * ry, 0.0))
     return mag * nx, mag * ny

@@ -134,3 +134,32 @@ def add(*exprs):
     if isinstance(exprs[0], tuple):
         return tuple(sum(e[c] for e in exprs) for c in range(len(exprs[0])))
     return sum(exprs)
+
+
+@jax.custom_jvp
+def shared(x):
+    """x (any pytree of arrays), unchanged: marks a value that several expressions reuse, so that
+    its derivative is computed once.
+
+    Without differentiation it is the identity and costs nothing. Under jax.jvp (the fit's
+    forward-mode gradients) and jax.grad, XLA:CPU fuses a cheap elementwise producer into each
+    of its consumers and recomputes it there: a term's per-slot coefficient and its tangent in
+    the x and the y component and again for every vmapped tangent, a per-particle field and its
+    tangent in every slot that gathers it (an optimization_barrier does not stop it). Here the
+    value and its tangent pass through a `lax.cond` whose two branches are both the identity
+    (the predicate, which XLA cannot fold, never matters): a conditional is a fusion boundary,
+    so both are computed once and stored. Measured (BENCHMARKS "Gradient cost"): the lab case's
+    forward-mode gradient 0.71x, reverse mode 0.75x; the forward unchanged."""
+    return x
+
+
+@shared.defjvp
+def _shared_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    x0 = jax.tree.leaves(x)[0].ravel()[0]
+    with jax.named_scope(SHARED):
+        return jax.lax.cond(x0 == x0, lambda a: a,
+                            lambda a: jax.tree.map(jax.lax.optimization_barrier, a), (x, dx))
+
+
+SHARED = "shared"  # the name scope of `shared`'s conditionals (in profiles and jaxprs)

@@ -3,7 +3,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sphjax import case, observe, rollout, scan_steps
+from sphjax import case, observe, pairs, rollout, scan_steps
 from sphjax.step import make_step, neighbor_search
 
 
@@ -30,10 +30,11 @@ def test_grad_of_kinetic_energy_wrt_alpha(x64):
 
 
 def _count(jaxpr, name):
-    """Equations named `name` in a jaxpr and every jaxpr nested in it (scan, cond, remat...)."""
+    """Equations named `name` in a jaxpr and every jaxpr nested in it (scan, cond, remat...),
+    but for pairs.shared's conditionals (fusion boundaries, in differentiated programs only)."""
     n = 0
     for eqn in jaxpr.eqns:
-        n += eqn.primitive.name == name
+        n += eqn.primitive.name == name and pairs.SHARED not in str(eqn.source_info.name_stack)
         for p in eqn.params.values():
             for sub in (p if isinstance(p, (tuple, list)) else (p,)):
                 inner = getattr(sub, "jaxpr", sub)

@@ -1,0 +1,58 @@
+"""pairs.shared: the identity, with the same derivatives in every mode, and in a differentiated
+step the fusion boundary that stores a shared value's tangent once (what makes the fit's
+gradients cheaper) while the forward step's program does not change."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sphjax import case, pairs, rollout
+from sphjax.step import make_rates, neighbor_search
+
+
+def _f(x, mark):
+    a, b = mark((jnp.sin(x), x * x))  # each reused by two expressions, as a term's coefficient
+    return jnp.sum(a * jnp.cos(x) + a * b) + jnp.sum(b * x)
+
+
+def test_shared_is_the_identity_for_values_and_derivatives(x64):
+    x = jnp.linspace(-1.0, 2.0, 7)
+    plain = lambda x: _f(x, lambda v: v)
+    marked = lambda x: _f(x, pairs.shared)
+    np.testing.assert_allclose(marked(x), plain(x), rtol=1e-14)
+    np.testing.assert_allclose(jax.grad(marked)(x), jax.grad(plain)(x), rtol=1e-13)
+    basis = jnp.eye(7)[:3]  # vmapped tangents, as the fit's forward-mode gradient
+    jvp = lambda f: jax.vmap(lambda v: jax.jvp(f, (x,), (v,))[1])(basis)
+    np.testing.assert_allclose(jvp(marked), jvp(plain), rtol=1e-13)
+    # a batch of points (an ensemble): the cond's predicate is batched, the result the same
+    xs = jnp.stack([x, 2 * x, x - 1])
+    np.testing.assert_allclose(jax.vmap(jax.grad(marked))(xs), jax.vmap(jax.grad(plain))(xs),
+                               rtol=1e-13)
+    # a non-finite value passes through unchanged (the predicate never matters)
+    y = x.at[0].set(jnp.nan)
+    assert np.isnan(float(marked(y))) and np.isnan(np.asarray(jax.grad(marked)(y))[0])
+
+
+def _lab_rates():
+    cfg = case.load("cases/lab_gate.toml", ["dp=0.05"])
+    scene, particles, params = case.build(cfg)
+    state = rollout.initial_state(scene, particles)
+    nbrs = neighbor_search(scene).allocate(state.position)
+    nbrs = dataclasses.replace(nbrs, wall_rows=None, wall_idx=None, wet_rows=None, wet_idx=None)
+    rates = make_rates(scene, particles)
+    nf = scene.n_fluid
+    y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
+    return (lambda p: rates(y, 0.0, p, nbrs)[0]), params
+
+
+def test_a_differentiated_step_stores_shared_values_the_forward_is_unchanged():
+    f, params = _lab_rates()
+    forward = jax.jit(f).lower(params).compile().as_text()
+    tangent = jax.jit(lambda p: jax.jvp(f, (p,), (jax.tree.map(jnp.ones_like, p),))
+                      ).lower(params).compile().as_text()
+    # the forward holds no trace of them; the tangent one boundary per shared value
+    # (the fields and the coefficients of pressure, laminar viscosity, XSPH, the velocity
+    # gradient, repulsion and the walls' pressure term: 7)
+    assert forward.count(" conditional(") == 0
+    assert tangent.count(" conditional(") >= 7, tangent.count(" conditional(")
