@@ -21,7 +21,9 @@ reduction, where (Nf, K, 2) arrays cost a reduction over the size-2 axis for eve
 A term returns its pair expression: a (Nf, K) array for a scalar rate (density), a pair
 (x, y) of them for a vector rate (acceleration). `reduce_slots` sums any number of them over the
 slots. Excluded particles (State.active false) need no mask: they are parked out of every
-other particle's reach (step.parking_positions).
+other particle's reach (step.parking_positions). `shared` marks a value that several
+expressions reuse (a term's coefficient, the per-particle fields), so that a differentiated
+step computes its derivative once.
 """
 from __future__ import annotations
 
