@@ -151,17 +151,23 @@ def shared(x):
     value and its tangent pass through a `lax.cond` whose two branches are both the identity
     (the predicate, which XLA cannot fold, never matters): a conditional is a fusion boundary,
     so both are computed once and stored. Measured (BENCHMARKS "Gradient cost"): the lab case's
-    forward-mode gradient 0.71x, reverse mode 0.75x; the forward unchanged."""
+    fit, forward-mode gradient 0.75x, reverse mode 0.84x; the forward program unchanged. On other
+    platforms (GPU) it stays the identity (`lax.platform_dependent`): the recomputation is
+    XLA:CPU's, and a GPU conditional would read its predicate back to the host."""
     return x
 
 
 @shared.defjvp
 def _shared_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
-    x0 = jax.tree.leaves(x)[0].ravel()[0]
-    with jax.named_scope(SHARED):
+
+    def stored(x, dx):
+        x0 = jax.tree.leaves(x)[0].ravel()[0]
         return jax.lax.cond(x0 == x0, lambda a: a,
                             lambda a: jax.tree.map(jax.lax.optimization_barrier, a), (x, dx))
+
+    with jax.named_scope(SHARED):
+        return jax.lax.platform_dependent(x, dx, cpu=stored, default=lambda x, dx: (x, dx))
 
 
 SHARED = "shared"  # the name scope of `shared`'s conditionals (in profiles and jaxprs)
