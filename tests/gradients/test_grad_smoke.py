@@ -34,7 +34,9 @@ def _count(jaxpr, name):
     but for pairs.shared's conditionals (fusion boundaries, in differentiated programs only)."""
     n = 0
     for eqn in jaxpr.eqns:
-        n += eqn.primitive.name == name and pairs.SHARED not in str(eqn.source_info.name_stack)
+        if pairs.SHARED in str(eqn.source_info.name_stack):
+            continue  # neither it nor the jaxprs inside it
+        n += eqn.primitive.name == name
         for p in eqn.params.values():
             for sub in (p if isinstance(p, (tuple, list)) else (p,)):
                 inner = getattr(sub, "jaxpr", sub)
