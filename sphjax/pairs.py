@@ -22,8 +22,8 @@ A term returns its pair expression: a (Nf, K) array for a scalar rate (density),
 (x, y) of them for a vector rate (acceleration). `reduce_slots` sums any number of them over the
 slots. Excluded particles (State.active false) need no mask: they are parked out of every
 other particle's reach (step.parking_positions). `shared` marks a value that several
-expressions reuse (a term's coefficient, the per-particle fields), so that a differentiated
-step computes its derivative once.
+expressions reuse (a term's coefficient, the per-particle fields), so that it and its
+derivative are computed once.
 """
 from __future__ import annotations
 
@@ -138,36 +138,30 @@ def add(*exprs):
     return sum(exprs)
 
 
-@jax.custom_jvp
 def shared(x):
     """x (any pytree of arrays), unchanged: marks a value that several expressions reuse, so that
-    its derivative is computed once.
+    it, and under differentiation its tangent, is computed once and stored.
 
-    Without differentiation it is the identity and costs nothing. Under jax.jvp (the fit's
-    forward-mode gradients) and jax.grad, XLA:CPU fuses a cheap elementwise producer into each
-    of its consumers and recomputes it there: a term's per-slot coefficient and its tangent in
-    the x and the y component and again for every vmapped tangent, a per-particle field and its
-    tangent in every slot that gathers it (an optimization_barrier does not stop it). Here the
-    value and its tangent pass through a `lax.cond` whose two branches are both the identity
-    (the predicate, which XLA cannot fold, never matters): a conditional is a fusion boundary,
-    so both are computed once and stored. Measured (BENCHMARKS "Gradient cost"): the lab case's
-    fit, forward-mode gradient 0.75x, reverse mode 0.84x; the forward program unchanged. On other
-    platforms (GPU) it stays the identity (`lax.platform_dependent`): the recomputation is
-    XLA:CPU's, and a GPU conditional would read its predicate back to the host."""
-    return x
-
-
-@shared.defjvp
-def _shared_jvp(primals, tangents):
-    (x,), (dx,) = primals, tangents
-
-    def stored(x, dx):
-        x0 = jax.tree.leaves(x)[0].ravel()[0]
-        return jax.lax.cond(x0 == x0, lambda a: a,
-                            lambda a: jax.tree.map(jax.lax.optimization_barrier, a), (x, dx))
-
+    XLA:CPU fuses a cheap elementwise producer into each of its consumers and recomputes it
+    there: a term's per-slot coefficient in the x and the y sum (and under differentiation
+    again in every vmapped tangent), a per-particle field (the Bingham-Cross viscosity, whose
+    chain is long, p, c, rho) in every slot that gathers it. An optimization_barrier does not
+    stop it; a conditional is a fusion boundary: here x passes through a `lax.cond` whose two
+    branches are both the identity (the predicate, which XLA cannot fold, never matters; the
+    barrier keeps XLA from merging the branches), and JAX differentiates a cond into a cond
+    over the value and its tangent. Measured (BENCHMARKS "Gradient cost", "Skip what a scene
+    doesn't need"): the lab case's step 0.77-0.80, the fit's forward-mode gradient 0.75x,
+    reverse mode 0.84x. On other platforms (GPU) it is the identity (`lax.platform_dependent`):
+    the recomputation is XLA:CPU's, and a GPU conditional reads its predicate back to the
+    host."""
     with jax.named_scope(SHARED):
-        return jax.lax.platform_dependent(x, dx, cpu=stored, default=lambda x, dx: (x, dx))
+        return jax.lax.platform_dependent(x, cpu=_stored, default=lambda x: x)
+
+
+def _stored(x):
+    x0 = jax.tree.leaves(x)[0].ravel()[0]
+    return jax.lax.cond(x0 == x0, lambda a: a,
+                        lambda a: jax.tree.map(jax.lax.optimization_barrier, a), x)
 
 
 SHARED = "shared"  # the name scope of `shared`'s conditionals (in profiles and jaxprs)

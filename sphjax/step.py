@@ -109,7 +109,7 @@ def make_rates(scene, particles, boundary_motion=None):
             f = Fields(rho=rho, p=p, c=f.c, mass=mass, rho0=rho0_shared,
                        mu=jnp.concatenate([mu_f, jnp.full_like(wall_rho, params.mu_water)]))
 
-        f = pairs_mod.shared(f)  # gathered into every slot: its tangent computed once (pairs.shared)
+        f = pairs_mod.shared(f)  # gathered into every slot: computed once (pairs.shared)
         # every term's pair expression, one reduction per rate
         m = viscosity.m_ij(pr, h)
         pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None

@@ -1,6 +1,6 @@
-"""pairs.shared: the identity, with the same derivatives in every mode, and in a differentiated
-step the fusion boundary that stores a shared value's tangent once (what makes the fit's
-gradients cheaper) while the forward step's program does not change."""
+"""pairs.shared: the identity, with the same derivatives in every mode, and in a compiled step,
+forward or differentiated, the fusion boundary that stores a shared value (and its tangent)
+once instead of XLA recomputing it in every consumer."""
 import dataclasses
 
 import jax
@@ -46,13 +46,13 @@ def _lab_rates():
     return (lambda p: rates(y, 0.0, p, nbrs)[0]), params
 
 
-def test_a_differentiated_step_stores_shared_values_the_forward_is_unchanged():
+def test_shared_values_are_stored_in_the_forward_and_the_tangent_program():
     f, params = _lab_rates()
     forward = jax.jit(f).lower(params).compile().as_text()
     tangent = jax.jit(lambda p: jax.jvp(f, (p,), (jax.tree.map(jnp.ones_like, p),))
                       ).lower(params).compile().as_text()
-    # the forward holds no trace of them; the tangent one boundary per shared value
-    # (the fields and the coefficients of pressure, laminar viscosity, XSPH, the velocity
-    # gradient, repulsion and the walls' pressure term: 7)
-    assert forward.count(" conditional(") == 0
-    assert tangent.count(" conditional(") >= 7, tangent.count(" conditional(")
+    # one boundary per shared value: the fields and the coefficients of pressure, laminar
+    # viscosity, XSPH, the velocity gradient, repulsion and the walls' pressure term (7);
+    # without them XLA recomputes each in all its consumers
+    for program in (forward, tangent):
+        assert program.count(" conditional(") >= 7, program.count(" conditional(")
