@@ -159,7 +159,10 @@ def shared(x):
 
 
 def _stored(x):
-    x0 = jax.tree.leaves(x)[0].ravel()[0]
+    filled = [a for a in jax.tree.leaves(x) if a.size]
+    if not filled:  # nothing to store (a list with no slots)
+        return x
+    x0 = filled[0].ravel()[0]
     return jax.lax.cond(x0 == x0, lambda a: a,
                         lambda a: jax.tree.map(jax.lax.optimization_barrier, a), x)
 

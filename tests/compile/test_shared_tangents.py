@@ -32,6 +32,9 @@ def test_shared_is_the_identity_for_values_and_derivatives(x64):
     # a non-finite value passes through unchanged (the predicate never matters)
     y = x.at[0].set(jnp.nan)
     assert np.isnan(float(marked(y))) and np.isnan(np.asarray(jax.grad(marked)(y))[0])
+    # an empty array (a neighbour list with no slots) passes through
+    empty = jnp.zeros((3, 0))
+    assert pairs.shared(empty).shape == (3, 0) and jax.jit(pairs.shared)(empty).shape == (3, 0)
 
 
 def _lab_rates():
