@@ -149,9 +149,9 @@ def shared(x):
     stop it; a conditional is a fusion boundary: here x passes through a `lax.cond` whose two
     branches are both the identity (the predicate, which XLA cannot fold, never matters; the
     barrier keeps XLA from merging the branches), and JAX differentiates a cond into a cond
-    over the value and its tangent. Measured (BENCHMARKS "Gradient cost", "Skip what a scene
-    doesn't need"): the lab case's step 0.77-0.80, the fit's forward-mode gradient 0.75x,
-    reverse mode 0.84x. On other platforms (GPU) it is the identity (`lax.platform_dependent`):
+    over the value and its tangent. Measured (BENCHMARKS "Gradient cost", its last
+    paragraphs): the lab case's step 0.77-0.80 of its cost, the fit's forward rollout 0.71,
+    its forward-mode gradient ~0.7, reverse mode ~0.77. On other platforms (GPU) it is the identity (`lax.platform_dependent`):
     the recomputation is XLA:CPU's, and a GPU conditional reads its predicate back to the
     host."""
     with jax.named_scope(SHARED):
