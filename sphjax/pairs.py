@@ -151,9 +151,9 @@ def shared(x):
     barrier keeps XLA from merging the branches), and JAX differentiates a cond into a cond
     over the value and its tangent. Measured (BENCHMARKS "Gradient cost", its last
     paragraphs): the lab case's step 0.77-0.80 of its cost, the fit's forward rollout 0.71,
-    its forward-mode gradient ~0.7, reverse mode ~0.77. On other platforms (GPU) it is the identity (`lax.platform_dependent`):
-    the recomputation is XLA:CPU's, and a GPU conditional reads its predicate back to the
-    host."""
+    its forward-mode gradient ~0.7, reverse mode ~0.77. On other platforms (GPU) it is the
+    identity (`lax.platform_dependent`): the recomputation is XLA:CPU's, and a GPU conditional
+    reads its predicate back to the host."""
     with jax.named_scope(SHARED):
         return jax.lax.platform_dependent(x, cpu=_stored, default=lambda x: x)
 
