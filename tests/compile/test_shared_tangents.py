@@ -1,8 +1,6 @@
 """pairs.shared: the identity, with the same derivatives in every mode, and in a compiled step,
 forward or differentiated, the fusion boundary that stores a shared value (and its tangent)
 once instead of XLA recomputing it in every consumer."""
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -42,7 +40,6 @@ def _lab_rates():
     scene, particles, params = case.build(cfg)
     state = rollout.initial_state(scene, particles)
     nbrs = neighbor_search(scene).allocate(state.position)
-    nbrs = dataclasses.replace(nbrs, wall_rows=None, wall_idx=None, wet_rows=None, wet_idx=None)
     rates = make_rates(scene, particles)
     nf = scene.n_fluid
     y = (state.position[:nf], state.velocity[:nf], state.density[:nf])

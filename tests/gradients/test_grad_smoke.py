@@ -31,7 +31,7 @@ def test_grad_of_kinetic_energy_wrt_alpha(x64):
 
 def _count(jaxpr, name):
     """Equations named `name` in a jaxpr and every jaxpr nested in it (scan, cond, remat...),
-    but for pairs.shared's conditionals (fusion boundaries, in differentiated programs only)."""
+    but for pairs.shared's conditionals (fusion boundaries, not a rebuild)."""
     n = 0
     for eqn in jaxpr.eqns:
         if pairs.SHARED in str(eqn.source_info.name_stack):
