@@ -1,8 +1,8 @@
 """sphjax: differentiable 2D weakly-compressible SPH for dam breaks over sediment (JAX).
 
-The names below are imported on first use (PEP 562): importing jax_md runs a computation, which
-starts the XLA backend, and a multi-process run must call `jax.distributed.initialize` before
-that (`sphjax ensemble --coordinator ...`, sphjax/distributed.py)."""
+The names below are imported on first use (PEP 562), so `import sphjax` is quick and starts no
+XLA backend: a multi-process run must call `jax.distributed.initialize` before anything computes
+(`sphjax ensemble --coordinator ...`, sphjax/distributed.py)."""
 import importlib
 
 __version__ = "0.1.0"

@@ -111,7 +111,7 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
 def _ensemble(args) -> int:
     from . import distributed
 
-    # before jax_md is imported; several processes: the same command in each (README)
+    # before anything computes; several processes: the same command in each (README)
     distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     from . import case, ensemble
 

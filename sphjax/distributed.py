@@ -1,6 +1,6 @@
 """Several processes (hosts) in one JAX program: `initialize` validates the three command-line
-values and calls `jax.distributed.initialize`. Imports no jax_md (whose import computes, which
-starts the backend), so that it can run first."""
+values and calls `jax.distributed.initialize`. Imports nothing that computes (which would start
+the backend), so that it can run first."""
 from __future__ import annotations
 
 import jax
@@ -10,8 +10,8 @@ from .case import CaseError
 
 def initialize(coordinator: str | None, num_processes: int | None,
                process_id: int | None) -> None:
-    """Join a multi-process run: one call in every process, before anything imports jax_md or
-    computes with JAX.
+    """Join a multi-process run: one call in every process, before anything computes with JAX
+    (jax-md's whole package computes at import; sphjax imports only its partitioning).
 
     coordinator "HOST:PORT" (process 0 listens there), num_processes P >= 1, process_id
     0 <= i < P. All three or none (none: one process). CPU processes talk through gloo (jax's

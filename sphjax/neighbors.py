@@ -32,11 +32,34 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import importlib.util
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import dataclasses as jax_md_dataclasses, partition, space
-from jax_md.partition import PartitionErrorCode as PEC
+
+
+def _import_partitioning():
+    """jax-md's `dataclasses`, `partition` and `space` without running its package `__init__`,
+    which imports the whole of jax-md (its rigid bodies, energies, neural networks: flax, e3nn)
+    and computes at import: 8-11 s and ~120 small compilations at every start of a process (a
+    run, a notebook kernel, each process of an ensemble), against 0.1 s for these three.
+    The package module stands in only while they load; a later `import jax_md` runs the whole
+    package as usual and finds these same submodules."""
+    if "jax_md" in sys.modules:
+        from jax_md import dataclasses, partition, space
+        return dataclasses, partition, space
+    sys.modules["jax_md"] = importlib.util.module_from_spec(importlib.util.find_spec("jax_md"))
+    try:
+        from jax_md import dataclasses, partition, space
+    finally:
+        del sys.modules["jax_md"]
+    return dataclasses, partition, space
+
+
+jax_md_dataclasses, partition, space = _import_partitioning()
+PEC = partition.PartitionErrorCode
 
 
 @functools.lru_cache(maxsize=32)

@@ -5,8 +5,9 @@ import tempfile
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
 # JAX's persistent compilation cache in a directory of this session's own (removed at exit):
-# the suite's subprocesses and notebook kernels inherit it, so a program that a test, a CLI run
-# and a notebook all compile (the same case at the same settings and XLA flags) is compiled once.
+# the suite's xdist workers (`pytest -n 2`), subprocesses and notebook kernels inherit it, so a
+# program that a test, a CLI run and a notebook all compile (the same case at the same settings
+# and XLA flags) is compiled once.
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache = tempfile.mkdtemp(prefix="sphjax-xla-")
     atexit.register(shutil.rmtree, _cache, ignore_errors=True)

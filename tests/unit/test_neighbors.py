@@ -129,3 +129,28 @@ def test_a_sublist_overflow_grows_the_sublists_and_keeps_k():
     got = {int(r): sorted(int(j) for j in wall_idx[k] if j < len(layer))
            for k, r in enumerate(rows) if r < len(layer)}
     assert got == want and len(want) > nbrs.wall_idx.shape[0]
+
+
+IMPORT_CHECK = """
+import sys
+import sphjax.case, sphjax.rollout, sphjax.neighbors as n
+from jax._src import xla_bridge
+loaded = sorted(k for k in sys.modules if k.startswith("jax_md"))
+assert loaded == ["jax_md.dataclasses", "jax_md.partition", "jax_md.space", "jax_md.util"], loaded
+assert not xla_bridge._backends, "importing sphjax started the XLA backend"
+import jax_md  # a user's own import afterwards: the whole package, the same submodules
+assert hasattr(jax_md, "energy") and jax_md.partition is n.partition
+print("ok")
+"""
+
+
+def test_sphjax_imports_only_jax_mds_partitioning_and_a_later_import_gets_all_of_it():
+    """Importing sphjax loads jax-md's partitioning without its package __init__ (which imports
+    and computes for all of jax-md) and starts no backend; a user's `import jax_md` afterwards
+    still gets the whole package."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", IMPORT_CHECK], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
