@@ -301,11 +301,22 @@ def _base_fields(nbrs) -> dict:
 
 
 def _running_count(mask):
-    """Cumulative sum of a (n, m) bool along its rows, as int32: a scan over the m columns
-    (XLA's CPU cumsum of this shape was 3x slower, measured)."""
-    step = lambda c, col: (c + col, c + col)
-    zero = jnp.zeros(mask.shape[0], jnp.int32)
-    return jax.lax.scan(step, zero, mask.T.astype(jnp.int32))[1].T
+    """Cumulative sum of a (n, m) bool along its rows, as int32. Each row is packed into 32-bit
+    words; a column's count is the set bits of the words before its own (their population
+    counts, summed) plus those of its own word up to it: two elementwise passes, exact. Alone,
+    on (5000, 171) candidates: a scan over the m columns took 4.2x as long, XLA's CPU cumsum
+    4.5x; the whole rebuild 0.88-0.96 of its time with the scan (BENCHMARKS "Where a step's
+    time goes")."""
+    n, m = mask.shape
+    w = -(-m // 32)
+    bits = jnp.pad(mask, ((0, 0), (0, 32 * w - m))).reshape(n, w, 32).astype(jnp.uint32)
+    shift = jnp.arange(32, dtype=jnp.uint32)[None, None, :]
+    words = jnp.sum(bits << shift, axis=2, dtype=jnp.uint32)  # distinct bits: the sum is an or
+    ones = jax.lax.population_count(words).astype(jnp.int32)
+    before = jnp.cumsum(ones, axis=1) - ones  # set bits in the row's earlier words
+    upto = words[:, :, None] & ((jnp.uint32(2) << shift) - jnp.uint32(1))  # bits 0..b of the word
+    count = before[:, :, None] + jax.lax.population_count(upto).astype(jnp.int32)
+    return count.reshape(n, 32 * w)[:, :m]
 
 
 def describe(nbrs) -> str:

@@ -154,3 +154,19 @@ def test_sphjax_imports_only_jax_mds_partitioning_and_a_later_import_gets_all_of
     res = subprocess.run([sys.executable, "-c", IMPORT_CHECK], capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+
+
+def test_running_count_is_the_rows_cumulative_sum():
+    """The rebuild's compaction counts kept candidates with 32-bit words (neighbors._running_count):
+    exactly numpy's cumsum, for rows shorter than, equal to and longer than one word."""
+    import jax
+
+    from sphjax.neighbors import _running_count
+
+    rng = np.random.default_rng(3)
+    for n, m, p in [(50, 171, 0.17), (7, 32, 0.5), (3, 1, 0.5), (4, 33, 0.9), (5, 64, 1.0),
+                    (5, 100, 0.0)]:
+        mask = rng.random((n, m)) < p
+        out = np.asarray(jax.jit(_running_count)(jnp.asarray(mask)))
+        assert out.dtype == np.int32
+        np.testing.assert_array_equal(out, np.cumsum(mask, axis=1))
