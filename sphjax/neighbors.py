@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-
 import importlib.util
 import sys
 
