@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from _common import emit, print_rows, time_call
 
 from sphjax import case, pairs, rollout
-from sphjax.neighbors import SUBLISTS
+from sphjax.neighbors import without_sublists
 from sphjax.step import make_rates, make_step, neighbor_search
 
 OPTIONAL = ("xsph", "artificial_viscosity", "laminar_viscosity", "wall_pressure")
@@ -122,7 +122,7 @@ def main():
     own = jax.jit(lambda pos, nb: jax.lax.scan(  # jax-md's own Dense build, for comparison
         lambda c, k: (search.jax_md_rebuild(search._shift(pos + (k % 2) * kick), c), None), nb,
         jnp.arange(S))[0])
-    plain = dataclasses.replace(nbrs, **dict.fromkeys(SUBLISTS))  # it builds no sub-lists
+    plain = without_sublists(nbrs)  # it builds no sub-lists
     add("  ... jax-md's own Dense build (forced)", time_call(own, state.position, plain)[1],
         "without the sub-lists")
     chk = jax.jit(lambda pos, nb: jax.lax.scan(

@@ -46,14 +46,14 @@ def _import_partitioning():
     run, a notebook kernel, each process of an ensemble), against 0.1 s for these three.
     The package module stands in only while they load; a later `import jax_md` runs the whole
     package as usual and finds these same submodules."""
-    if "jax_md" in sys.modules:
-        from jax_md import dataclasses, partition, space
-        return dataclasses, partition, space
-    sys.modules["jax_md"] = importlib.util.module_from_spec(importlib.util.find_spec("jax_md"))
+    stand_in = "jax_md" not in sys.modules  # else: already imported (by the user), use it
+    if stand_in:
+        sys.modules["jax_md"] = importlib.util.module_from_spec(importlib.util.find_spec("jax_md"))
     try:
         from jax_md import dataclasses, partition, space
     finally:
-        del sys.modules["jax_md"]
+        if stand_in:
+            del sys.modules["jax_md"]
     return dataclasses, partition, space
 
 
@@ -181,7 +181,7 @@ class NeighborSearch:
                 slots = max(slots, min(idx.shape[1], old.shape[1] + 4))
             if name == "wall" and width > SUBLIST_MAX_SHARE * nf:
                 # most rows touch a wall: the sums over every slot
-                return dataclasses.replace(nbrs, **dict.fromkeys(SUBLISTS))
+                return without_sublists(nbrs)
             rows, cols = _sublist_host(idx, lo, hi, other, width, slots)
             lists[name + "_rows"], lists[name + "_idx"] = jnp.asarray(rows), jnp.asarray(cols)
         return dataclasses.replace(nbrs, **lists)
@@ -254,6 +254,11 @@ class NeighborSearch:
         err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k)
         return dataclasses.replace(nbrs, idx=idx.reshape(n, k + 1)[:, :k], reference_position=r,
                                    error=err)
+
+
+def without_sublists(nbrs):
+    """nbrs with no sub-lists: every wall term then runs over every row's slots."""
+    return dataclasses.replace(nbrs, **dict.fromkeys(SUBLISTS))
 
 
 def _sublist(idx, lo: int, hi: int, other, width: int, slots: int):

@@ -1,12 +1,12 @@
 """Physics a scene does not use is not traced: the single-phase dam-break step has no rheology,
 no two-phase forms and no gate, and its program is smaller than the lab-case step's."""
 import collections
-import dataclasses
 
 import jax
 import jax.extend  # noqa: F401
 
 from sphjax import case, rollout
+from sphjax.neighbors import without_sublists
 from sphjax.step import make_step, neighbor_search
 
 
@@ -16,7 +16,7 @@ def _jaxpr(name, *overrides):
     state = rollout.initial_state(scene, particles)
     nbrs = neighbor_search(scene).allocate(state.position)
     # without the wall sub-lists (which a coarse lab case does not get): compare physics only
-    nbrs = dataclasses.replace(nbrs, wall_rows=None, wall_idx=None, wet_rows=None, wet_idx=None)
+    nbrs = without_sublists(nbrs)
     step = make_step(scene, particles)
     jaxpr = jax.make_jaxpr(lambda s, p: step(s, p, nbrs)[0])(state, params)
     prims = collections.Counter()

@@ -1,7 +1,11 @@
+import subprocess
+import sys
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sphjax.neighbors import NeighborSearch, brute_force_pairs, overflowed
+from sphjax.neighbors import NeighborSearch, _running_count, brute_force_pairs, overflowed
 
 
 def _pairs(nbrs, n):
@@ -148,9 +152,6 @@ def test_sphjax_imports_only_jax_mds_partitioning_and_a_later_import_gets_all_of
     """Importing sphjax loads jax-md's partitioning without its package __init__ (which imports
     and computes for all of jax-md) and starts no backend; a user's `import jax_md` afterwards
     still gets the whole package."""
-    import subprocess
-    import sys
-
     res = subprocess.run([sys.executable, "-c", IMPORT_CHECK], capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
@@ -159,10 +160,6 @@ def test_sphjax_imports_only_jax_mds_partitioning_and_a_later_import_gets_all_of
 def test_running_count_is_the_rows_cumulative_sum():
     """The rebuild's compaction counts kept candidates with 32-bit words (neighbors._running_count):
     exactly numpy's cumsum, for rows shorter than, equal to and longer than one word."""
-    import jax
-
-    from sphjax.neighbors import _running_count
-
     rng = np.random.default_rng(3)
     for n, m, p in [(50, 171, 0.17), (7, 32, 0.5), (3, 1, 0.5), (4, 33, 0.9), (5, 64, 1.0),
                     (5, 100, 0.0)]:

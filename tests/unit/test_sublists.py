@@ -2,7 +2,6 @@
 fluid rows near a wall, the boundary rows near fluid; neighbors.Neighbors): the rates must be
 those of the sums over every row's slots, term for term, for a single-phase dam break and for
 the two-phase lab case with its gate lifting."""
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -10,6 +9,7 @@ import numpy as np
 import pytest
 
 from sphjax import case, rollout
+from sphjax.neighbors import without_sublists
 from sphjax.step import make_rates, neighbor_search
 
 
@@ -28,7 +28,7 @@ def test_rates_over_the_sublists_equal_the_rates_over_every_slot(x64, name, over
     rho = np.asarray(state.density).copy()
     rho[:nf] *= 1.0 + 0.003 * rng.normal(size=nf)
     nbrs = neighbor_search(scene).allocate(state.position)
-    plain = dataclasses.replace(nbrs, wall_rows=None, wall_idx=None, wet_rows=None, wet_idx=None)
+    plain = without_sublists(nbrs)
     assert nbrs.wall_rows is not None and np.sum(np.asarray(nbrs.wall_rows) < nf) > 10
     rates = make_rates(scene, particles)
     y = (state.position[:nf], jnp.asarray(vel[:nf]), jnp.asarray(rho[:nf]))
