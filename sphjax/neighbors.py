@@ -14,7 +14,8 @@ builds the Dense list from it here (`_rebuild`): the candidates of the 3 x 3 cel
 particle, one distance test each, and a compaction straight into the K slots, in jax-md's own
 candidate order, so the list is the same as jax-md's, element for element (tested). jax-md's
 Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
-slices K of them; measured 1.3-1.5x faster here (`benchmarks/profile_step.py`). Allocation (host
+slices K of them; measured 2.3x faster here (1.45 against 0.62 us per particle on the dam break,
+`benchmarks/profile_step.py`). Allocation (host
 side, which sizes K and the cells) stays jax-md's.
 
 With `n_fluid` set, each build also lists the wall rows (`Neighbors.wall_rows`): the fluid rows
@@ -236,14 +237,18 @@ class NeighborSearch:
         K neighbours; its extra neighbours are then dropped)."""
         n, k = r.shape[0], nbrs.idx.shape[1]
         cl = nbrs.cell_list_fn.update(r, nbrs.cell_list_capacity)
-        ids, buf = cl.id_buffer, cl.position_buffer  # (ny, nx, cap, 1), (ny, nx, cap, 2)
+        ids = cl.id_buffer  # (ny, nx, cap, 1), N in empty places
         ny, nx, cap = ids.shape[:3]
         cell = cl.particle_cell_id[:, None, :] + partition._neighboring_cells_arr(2)[None]
         cell = jnp.mod(cell, jnp.array([nx, ny], jnp.int32))
         flat = (cell[..., 0] + cell[..., 1] * nx).reshape(-1)  # jax-md's cell hash
         cand = ids.reshape(-1, cap)[flat].reshape(n, 9 * cap)
-        at = buf.reshape(-1, cap, 2)[flat].reshape(n, 9 * cap, 2)
-        d2 = (r[:, None, 0] - at[..., 0]) ** 2 + (r[:, None, 1] - at[..., 1]) ** 2
+        # The candidates' positions read by their ids, not from the cell list's position
+        # buffer (the same numbers): XLA fuses either gather into the distance test, and the
+        # buffer's, through the 3 x 3 cells' indices, cost 1.6x as much (BENCHMARKS "Where a
+        # step's time goes").
+        at = jnp.minimum(cand, n - 1)
+        d2 = (r[:, None, 0] - r[:, 0][at]) ** 2 + (r[:, None, 1] - r[:, 1][at]) ** 2
         keep = ((d2 < (self.cutoff + self.skin) ** 2) & (cand < n)
                 & (cand != jnp.arange(n, dtype=cand.dtype)[:, None]))
         count = _running_count(keep)  # (n, 9 cap): slot + 1 of each kept candidate
