@@ -14,9 +14,8 @@ builds the Dense list from it here (`_rebuild`): the candidates of the 3 x 3 cel
 particle, one distance test each, and a compaction straight into the K slots, in jax-md's own
 candidate order, so the list is the same as jax-md's, element for element (tested). jax-md's
 Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
-slices K of them; measured 2.3x faster here (1.45 against 0.62 us per particle on the dam break,
-`benchmarks/profile_step.py`). Allocation (host
-side, which sizes K and the cells) stays jax-md's.
+slices K of them; measured 1.8x faster here (0.66 against 1.21 us per particle on the dam break,
+`benchmarks/profile_step.py`). Allocation (host side, which sizes K and the cells) stays jax-md's.
 
 With `n_fluid` set, each build also lists the wall rows (`Neighbors.wall_rows`): the fluid rows
 that hold a boundary neighbour, 6-15 % of them in a dam break. The wall terms (repulsion, the
