@@ -16,6 +16,15 @@ PHASE_COLORS = {Phase.WATER: "tab:blue", Phase.SEDIMENT: "tab:brown", Phase.WALL
                 Phase.GATE: "tab:red"}
 
 
+def per_frame(reading, *frames, **fixed):
+    """reading(*one_frame, **fixed) of every frame (frames: arrays with the frame first), as one
+    compiled, vmapped call: a reading called frame by frame dispatches each of its operations
+    per frame (the lab case's 31 frames of sediment heights took 2.2 s so, of a 26 s run)."""
+    import jax
+
+    return np.asarray(jax.jit(jax.vmap(lambda *f: reading(*f, **fixed)))(*frames))
+
+
 def _frame_at(run, t):
     return int(np.argmin(np.abs(run["time"] - t)))
 
@@ -66,8 +75,8 @@ def dam_break_curves(run):
     nf = int(run["attrs"]["n_fluid"])
     dp = float(run["attrs"]["dp"])
     pos = run["position"][:, :nf]
-    x = np.array([float(observe.front(p, dp)) for p in pos])
-    hgt = np.array([float(observe.column_height(p, dp)) for p in pos])
+    x = per_frame(observe.front, pos, dp=dp)
+    hgt = per_frame(observe.column_height, pos, dp=dp)
     a = x[0]
     return run["time"], x, hgt, a
 
@@ -106,7 +115,7 @@ def energy(run, out_dir):
     """Kinetic energy (eq. 27) of the fluid against time, log scale."""
     nf = int(run["attrs"]["n_fluid"])
     m = run["mass"][:nf]
-    ek = [float(observe.kinetic_energy(v[:nf], m)) for v in run["velocity"]]
+    ek = per_frame(observe.kinetic_energy, run["velocity"][:, :nf], mass=m)
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
     ax.semilogy(run["time"], np.maximum(ek, 1e-30))
     ax.set(xlabel="t (s)", ylabel="E_k (J/m)", title="kinetic energy, eq. 27")
@@ -134,10 +143,8 @@ def sediment(run, stations, profile_times, out_dir, *, h: float):
     pos = run["position"][:, :nf]
     b = 2.0 * h
     st = np.asarray(stations, float)
-    smooth = np.array([np.asarray(observe.sediment_height(jnp.asarray(p), jnp.asarray(v), jnp.asarray(sed), st, b))
-                       for p, v in zip(pos, vol)])
-    naive = np.array([np.asarray(observe.naive_sediment_height(jnp.asarray(p), jnp.asarray(sed), st, dp))
-                      for p in pos])
+    smooth = per_frame(observe.sediment_height, pos, vol, sediment=sed, x0=st, b=b)
+    naive = per_frame(observe.naive_sediment_height, pos, sediment=sed, x0=st, dp=dp)
     fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
     for k, x0 in enumerate(st):
         line, = ax.plot(run["time"], smooth[:, k], label=f"x = {x0:g} m (smooth)")
@@ -237,7 +244,6 @@ def ensemble_summary(path, stations, times, out_dir, *, h: float):
     """Sediment height at the stations vs time for every member, and the scour depth at the
     first station and the water front at `times` against the (first) varied parameter."""
     import h5py
-    import jax.numpy as jnp
 
     with h5py.File(path, "r") as f:
         t = f["time"][()]
@@ -249,12 +255,12 @@ def ensemble_summary(path, stations, times, out_dir, *, h: float):
         keys = list(f["ensemble"].attrs["keys"])
         pos = f["position"][:, :, :nf]
         rho = f["density"][:, :, :nf]
-    sed = jnp.asarray(phase == Phase.SEDIMENT)
+    sed = phase == Phase.SEDIMENT
     water = phase == Phase.WATER
     b = 2.0 * h
-    heights = np.array([[np.asarray(observe.sediment_height(jnp.asarray(p), jnp.asarray(mass / r), sed,
-                                                             np.asarray(stations, float), b))
-                         for p, r in zip(pm, rm)] for pm, rm in zip(pos, rho)])  # (B, F, S)
+    heights = per_frame(observe.sediment_height, pos.reshape(-1, nf, 2), (mass / rho).reshape(-1, nf),
+                        sediment=sed, x0=np.asarray(stations, float), b=b)
+    heights = heights.reshape(pos.shape[0], pos.shape[1], -1)  # (B, F, S)
     fronts = np.array([[p[water, 0].max() + 0.5 * dp if water.any() else np.nan for p in pm]
                        for pm in pos])
     label = lambda v: ", ".join(f"{k} = {x:.3g}" for k, x in zip(keys, v))
