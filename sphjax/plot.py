@@ -19,7 +19,8 @@ PHASE_COLORS = {Phase.WATER: "tab:blue", Phase.SEDIMENT: "tab:brown", Phase.WALL
 def per_frame(reading, *frames, **fixed):
     """reading(*one_frame, **fixed) of every frame (frames: arrays with the frame first), as one
     compiled, vmapped call: a reading called frame by frame dispatches each of its operations
-    per frame (the lab case's 31 frames of sediment heights took 2.2 s so, of a 26 s run)."""
+    per frame (the lab case's 31 frames of sediment heights: 1.10 s so, 0.10 s
+    vmapped)."""
     import jax
 
     return np.asarray(jax.jit(jax.vmap(lambda *f: reading(*f, **fixed)))(*frames))

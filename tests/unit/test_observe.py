@@ -34,13 +34,13 @@ def test_per_frame_reads_every_frame_as_the_reading_of_each_frame_alone():
 
     pos, vol, mask = _layer()
     rng = np.random.default_rng(0)
-    frames = np.asarray(pos)[None] + rng.normal(0.0, 0.002, (3,) + pos.shape).astype(np.float32)
-    vols = np.asarray(vol)[None] * rng.uniform(0.9, 1.1, (3, len(vol))).astype(np.float32)
+    frames = np.asarray(pos)[None] + rng.normal(0.0, 0.002, (4,) + pos.shape).astype(np.float32)
+    vols = np.asarray(vol)[None] * rng.uniform(0.9, 1.1, (4, len(vol))).astype(np.float32)
     x0, b = np.array([0.02, 0.1, 0.15]), 0.013
     got = per_frame(observe.sediment_height, frames, vols, sediment=mask, x0=x0, b=b)
     want = [observe.sediment_height(jnp.asarray(p), jnp.asarray(v), mask, x0, b)
             for p, v in zip(frames, vols)]
-    assert got.shape == (3, 3)
+    assert got.shape == (4, 3)  # (frames, stations)
     np.testing.assert_allclose(got, np.stack(want), rtol=1e-5)
     fronts = per_frame(observe.front, frames, dp=0.005)
     assert np.array_equal(fronts, [float(observe.front(jnp.asarray(p), 0.005)) for p in frames])
