@@ -9,12 +9,13 @@ that the host loop (rollout.py) checks after every chunk, then reallocates and r
 Positions are shifted by `origin` before they reach jax-md so the cell-list box
 (tank + one support radius of margin on every side) starts at 0.
 
-The rebuild inside the step (`update`) keeps jax-md's cell list (its space partitioning) and
+The rebuild inside the step (`update`) keeps jax-md's cell list (its space partitioning: its
+cells, their hash and each particle's slot, filled here with a faster sort, `_cell_ids`) and
 builds the Dense list from it here (`_rebuild`): the candidates of the 3 x 3 cells around each
 particle, one distance test each, and a compaction straight into the K slots, in jax-md's own
 candidate order, so the list is the same as jax-md's, element for element (tested). jax-md's
 Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
-slices K of them; measured 1.8x faster here (0.66 against 1.21 us per particle on the dam break,
+slices K of them; measured 2.8x faster here (0.56 against 1.55 us per particle on the dam break,
 `benchmarks/profile_step.py`). Allocation (host side, which sizes K and the cells) stays jax-md's.
 
 With `n_fluid` set, each build also lists the wall rows (`Neighbors.wall_rows`): the fluid rows
@@ -97,6 +98,7 @@ class Neighbors(partition.NeighborList):
                                   | SUBLIST_OVERFLOW)
 
 
+PACKED_SORT_LIMIT = 2**31  # cells x particles below this: the cell fill sorts one int32 key
 SUBLISTS = ("wall_rows", "wall_idx", "wet_rows", "wet_idx")  # Neighbors' fields beyond jax-md's
 SUBLIST_HEADROOM = 1.5  # x the rows of a sub-list at allocation, + 64, + 16 per extra slot asked
 SUBLIST_MAX_SHARE = 0.4  # no sub-lists when the wall rows' room exceeds this share of the fluid
@@ -231,17 +233,16 @@ class NeighborSearch:
                 plain, reference_position=r + 2.0 * self.cutoff).update(r)))
 
     def _rebuild(self, r, nbrs):
-        """The Dense list of positions r (shifted) at the list's capacity, from jax-md's cell list.
+        """The Dense list of positions r (shifted) at the list's capacity, from jax-md's cell list
+        (`_cell_ids`).
         Sets the list's overflow bits as jax-md does (cell list full, or a particle with more than
         K neighbours; its extra neighbours are then dropped)."""
-        n, k = r.shape[0], nbrs.idx.shape[1]
-        cl = nbrs.cell_list_fn.update(r, nbrs.cell_list_capacity)
-        ids = cl.id_buffer  # (ny, nx, cap, 1), N in empty places
-        ny, nx, cap = ids.shape[:3]
-        cell = cl.particle_cell_id[:, None, :] + partition._neighboring_cells_arr(2)[None]
+        n, k, cap = r.shape[0], nbrs.idx.shape[1], nbrs.cell_list_capacity
+        ids, own_cell, (nx, ny), cell_overflow = _cell_ids(r, self.box, nbrs.cell_size, cap)
+        cell = own_cell[:, None, :] + partition._neighboring_cells_arr(2)[None]
         cell = jnp.mod(cell, jnp.array([nx, ny], jnp.int32))
         flat = (cell[..., 0] + cell[..., 1] * nx).reshape(-1)  # jax-md's cell hash
-        cand = ids.reshape(-1, cap)[flat].reshape(n, 9 * cap)
+        cand = ids[flat].reshape(n, 9 * cap)
         # The candidates' positions read by their ids, not from the cell list's position
         # buffer (the same numbers): XLA fuses either gather into the distance test, and the
         # buffer's, through the 3 x 3 cells' indices, cost 1.6x as much (BENCHMARKS "Where a
@@ -254,10 +255,40 @@ class NeighborSearch:
         slot = jnp.where(keep, jnp.minimum(count - 1, k), k)  # k: a dump column, cut below
         dest = (jnp.arange(n, dtype=jnp.int32)[:, None] * (k + 1) + slot).reshape(-1)
         idx = jnp.full((n * (k + 1),), n, cand.dtype).at[dest].set(cand.reshape(-1))
-        err = nbrs.error.update(PEC.CELL_LIST_OVERFLOW, cl.did_buffer_overflow)
+        err = nbrs.error.update(PEC.CELL_LIST_OVERFLOW, cell_overflow)
         err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k)
         return dataclasses.replace(nbrs, idx=idx.reshape(n, k + 1)[:, :k], reference_position=r,
                                    error=err)
+
+
+def _cell_ids(r, box, min_cell_size, capacity: int):
+    """jax-md's cell list of positions r, its ids only: (cells, capacity) particle ids (N in empty
+    places), each particle's cell (N, 2), the cells per side (nx, ny) and whether a cell holds more
+    than `capacity`. The cells, their hash and the slot of each particle are jax-md's
+    (`partition.cell_list`: particles sorted by cell hash, stably, and particle i of the sorted
+    order in slot i mod capacity of its cell), so the ids are the same element for element
+    (tested); the sort differs: jax-md's stable argsort of the hashes is a sort of (hash, index)
+    pairs through a comparator, here the pairs are packed into one int32 key (hash N + index), whose
+    sort is 7x faster on the CPU (0.11 against 0.81 ms for 6,208 particles), where they fit."""
+    n = r.shape[0]
+    box = np.reshape(np.asarray(box, jax.dtypes.canonicalize_dtype(np.float64)), (1, -1))  # as
+    # jax-md holds it (jnp.asarray: float32, or float64 with x64)
+    _, cell_size, per_side, cells = partition._cell_dimensions(2, box, min_cell_size)
+    index = jnp.mod(jnp.array(r / cell_size, dtype=jnp.int32), per_side)
+    hashes = jnp.sum(index * partition._compute_hash_constants(2, per_side).reshape(1, 2), axis=1,
+                     dtype=jnp.int32)
+    if cells * n < PACKED_SORT_LIMIT:
+        key = jax.lax.sort(hashes * n + jnp.arange(n, dtype=jnp.int32))
+        sorted_id, sorted_hash = key % n, key // n
+    else:  # no room in an int32 key: jax-md's sort
+        sorted_id = jnp.argsort(hashes).astype(jnp.int32)
+        sorted_hash = hashes[sorted_id]
+    slot = sorted_hash * capacity + jnp.arange(n, dtype=jnp.int32) % capacity
+    ids = jnp.full((cells * capacity,), n, jnp.int32).at[slot].set(sorted_id)
+    # a cell holds more than `capacity` exactly when a run of equal hashes is longer
+    over = jnp.any(sorted_hash[capacity:] == sorted_hash[:-capacity]) if n > capacity else False
+    nx, ny = (int(c) for c in np.ravel(per_side))
+    return ids.reshape(cells, capacity), index, (nx, ny), over
 
 
 def without_sublists(nbrs):

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sphjax import neighbors
 from sphjax.neighbors import NeighborSearch, _running_count, brute_force_pairs, overflowed
 
 
@@ -167,3 +168,28 @@ def test_running_count_is_the_rows_cumulative_sum():
         out = np.asarray(jax.jit(_running_count)(jnp.asarray(mask)))
         assert out.dtype == np.int32
         np.testing.assert_array_equal(out, np.cumsum(mask, axis=1))
+
+
+def test_cell_fill_is_jax_mds_cell_list_element_for_element(monkeypatch):
+    """The rebuild's cell fill (`_cell_ids`: one packed int32 key sorted, or jax-md's argsort
+    where the key would not fit) puts every particle in jax-md's cell and slot, and sees a cell
+    that holds more than its capacity as jax-md does."""
+    rng = np.random.default_rng(3)
+    pos = rng.uniform([0.0, 0.0], [1.0, 0.6], size=(900, 2))
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.04, skin=0.01)
+    nbrs = s.allocate(jnp.asarray(pos))
+    crowded = pos.copy()
+    crowded[:60] = 0.5 + 0.01 * rng.uniform(size=(60, 2))  # 60 in one cell
+    for limit in (neighbors.PACKED_SORT_LIMIT, 0):  # 0: the fallback, jax-md's sort
+        monkeypatch.setattr(neighbors, "PACKED_SORT_LIMIT", limit)
+        for p, full in ((pos, False), (crowded, True)):
+            r = s._shift(jnp.asarray(p))
+            cap = nbrs.cell_list_capacity
+            with jax.numpy_rank_promotion("allow"):  # jax-md's hash broadcasts implicitly
+                theirs = nbrs.cell_list_fn.update(r, cap)
+            ids, cell, (nx, ny), over = neighbors._cell_ids(r, s.box, nbrs.cell_size, cap)
+            assert bool(over) == full == bool(theirs.did_buffer_overflow)
+            np.testing.assert_array_equal(np.asarray(cell), np.asarray(theirs.particle_cell_id))
+            assert (ny, nx, cap) == theirs.id_buffer.shape[:3]
+            if not full:  # (an overflowed list is thrown away: its slots collide)
+                np.testing.assert_array_equal(np.asarray(ids), np.asarray(theirs.id_buffer).reshape(-1, cap))
