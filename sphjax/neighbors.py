@@ -16,7 +16,11 @@ particle, one distance test each, and a compaction straight into the K slots, in
 candidate order, so the list is the same as jax-md's, element for element (tested). jax-md's
 Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
 slices K of them; measured 2.8x faster here (0.56 against 1.55 us per particle on the dam break,
-`benchmarks/profile_step.py`). Allocation (host side, which sizes K and the cells) stays jax-md's.
+`benchmarks/profile_step.py`). Allocation (host side) sizes the cells and K by jax-md's rules and
+builds the list with the same rebuild, compiled: jax-md's list element for element (tested) in
+0.4-0.9 s instead of 2.3-3 s at each new particle count, and with one set of jax-md's cell-list
+functions per search geometry, so a list allocated again at a shape seen before has the same
+static fields and reuses the programs compiled for it (jax-md makes new ones at every allocate).
 
 With `n_fluid` set, each build also lists the wall rows (`Neighbors.wall_rows`): the fluid rows
 that hold a boundary neighbour, 6-15 % of them in a dam break. The wall terms (repulsion, the
@@ -134,15 +138,68 @@ class NeighborSearch:
 
     def _allocate(self, position, extra_capacity, grow_from=None):
         # Round capacity up to a multiple of 8 so reallocations reuse compiled shapes.
-        nbrs = self._fn().allocate(self._shift(position))
-        k = nbrs.idx.shape[1]
-        want = max(k + int(extra_capacity), 0 if grow_from is None else grow_from.idx.shape[1])
-        want += (-want) % 8  # (never below the list it grows from)
-        if want != k:
-            nbrs = self._fn().allocate(self._shift(position), extra_capacity=want - k)
+        r = self._shift(position)
+        if self._cell_list_fns() is None:  # a box under 3 cells a side: jax-md's all-pairs list
+            nbrs = self._jax_md_allocate(r, extra_capacity, grow_from)
+        else:
+            nbrs = self._sized_allocate(r, extra_capacity, grow_from)
         outgrow = (grow_from if grow_from is not None and grow_from.error.code & SUBLIST_OVERFLOW
                    else None)
         return self._host_sublists(Neighbors(**_base_fields(nbrs)), extra_capacity, outgrow)
+
+    def _want(self, k, extra_capacity, grow_from):
+        """The capacity asked for: jax-md's k + extra_capacity, never below the list it grows
+        from, rounded up to a multiple of 8."""
+        want = max(k + int(extra_capacity), 0 if grow_from is None else grow_from.idx.shape[1])
+        return want + (-want) % 8
+
+    def _jax_md_allocate(self, r, extra_capacity, grow_from):
+        nbrs = self._fn().allocate(r)
+        k = nbrs.idx.shape[1]
+        want = self._want(k, extra_capacity, grow_from)
+        if want != k:
+            nbrs = self._fn().allocate(r, extra_capacity=want - k)
+        return nbrs
+
+    def _sized_allocate(self, r, extra_capacity, grow_from):
+        """The list `_jax_md_allocate` gives, element for element (tested), with jax-md's sizing
+        rules (partition.cell_list and neighbor_list's allocate: a cell capacity of
+        capacity_multiplier x the fullest cell, K = capacity_multiplier x the most neighbours,
+        both + the extra capacity asked for, K capped at the candidates and at N - 1) applied on
+        the host, and the list built by the step's own rebuild (`_dense_list`), compiled. jax-md
+        allocates op by op, twice here (the second time to round K up): 2.3-3 s at every new
+        particle count, most of it compiling its small operations (BENCHMARKS "Allocation")."""
+        n, mult = r.shape[0], self.capacity_multiplier
+        reach2 = (self.cutoff + self.skin) ** 2
+        cell_size = self._cell_size()
+        fill = np.bincount(_cell_hashes_host(np.asarray(r), self.box, cell_size)).max()
+        cap = int(fill * mult)  # jax-md's _estimate_cell_capacity
+        occupancy = int(_occupancy(r, tuple(self.box), cell_size, reach2, cap))
+
+        def k_of(cap, extra):  # neighbor_list's allocate (Dense, self masked)
+            return min(int(occupancy * mult + extra), 9 * cap, n - 1)
+
+        k = k_of(cap, 0)
+        want = self._want(k, extra_capacity, grow_from)
+        if want != k:  # jax-md's second allocate: the extra capacity enlarges the cells too
+            cap, k = cap + (want - k), k_of(cap + (want - k), want - k)
+        idx, cell_over, row_over = _dense_list_jit(r, tuple(self.box), cell_size, reach2, k,
+                                                   cap)
+        code = PEC.CELL_LIST_OVERFLOW * bool(cell_over) | PEC.NEIGHBOR_LIST_OVERFLOW * bool(row_over)
+        err = partition.PartitionError(jnp.asarray(code, jnp.uint8))
+        return partition.NeighborList(idx, r, err, cap, k, partition.Dense, cell_size,
+                                      self._cell_list_fns(), self._fn().update)
+
+    def _cell_size(self):
+        """The cells' least size as jax-md holds it (the list's reach, 2h + skin)."""
+        return jax.lax.stop_gradient(self.cutoff) + jax.lax.stop_gradient(self.skin)
+
+    def _cell_list_fns(self):
+        """jax-md's cell-list functions of this search (None when the box is under 3 cells a
+        side: jax-md then lists all pairs), one per geometry: lists allocated again at a shape
+        seen before then have the same static fields, and reuse its compiled programs."""
+        return _cell_list_fns(tuple(self.box), self._cell_size(), self.capacity_multiplier,
+                              jax.config.jax_enable_x64)
 
     def grow(self, position, nbrs, overflowed, attempt: int):
         """The list to redo a chunk with: nbrs was the chunk's list (of `position`, its start),
@@ -233,32 +290,83 @@ class NeighborSearch:
                 plain, reference_position=r + 2.0 * self.cutoff).update(r)))
 
     def _rebuild(self, r, nbrs):
-        """The Dense list of positions r (shifted) at the list's capacity, from jax-md's cell list
-        (`_cell_ids`).
-        Sets the list's overflow bits as jax-md does (cell list full, or a particle with more than
-        K neighbours; its extra neighbours are then dropped)."""
-        n, k, cap = r.shape[0], nbrs.idx.shape[1], nbrs.cell_list_capacity
-        ids, own_cell, (nx, ny), cell_overflow = _cell_ids(r, self.box, nbrs.cell_size, cap)
-        cell = own_cell[:, None, :] + partition._neighboring_cells_arr(2)[None]
-        cell = jnp.mod(cell, jnp.array([nx, ny], jnp.int32))
-        flat = (cell[..., 0] + cell[..., 1] * nx).reshape(-1)  # jax-md's cell hash
-        cand = ids[flat].reshape(n, 9 * cap)
-        # The candidates' positions read by their ids, not from the cell list's position
-        # buffer (the same numbers): XLA fuses either gather into the distance test, and the
-        # buffer's, through the 3 x 3 cells' indices, cost 1.6x as much (BENCHMARKS "Where a
-        # step's time goes").
-        at = jnp.minimum(cand, n - 1)
-        d2 = (r[:, None, 0] - r[:, 0][at]) ** 2 + (r[:, None, 1] - r[:, 1][at]) ** 2
-        keep = ((d2 < (self.cutoff + self.skin) ** 2) & (cand < n)
-                & (cand != jnp.arange(n, dtype=cand.dtype)[:, None]))
-        count = _running_count(keep)  # (n, 9 cap): slot + 1 of each kept candidate
-        slot = jnp.where(keep, jnp.minimum(count - 1, k), k)  # k: a dump column, cut below
-        dest = (jnp.arange(n, dtype=jnp.int32)[:, None] * (k + 1) + slot).reshape(-1)
-        idx = jnp.full((n * (k + 1),), n, cand.dtype).at[dest].set(cand.reshape(-1))
-        err = nbrs.error.update(PEC.CELL_LIST_OVERFLOW, cell_overflow)
-        err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, jnp.max(count[:, -1]) > k)
-        return dataclasses.replace(nbrs, idx=idx.reshape(n, k + 1)[:, :k], reference_position=r,
-                                   error=err)
+        """The Dense list of positions r (shifted) at the list's capacity (`_dense_list`), with
+        the list's overflow bits set as jax-md sets them."""
+        idx, cell_over, row_over = _dense_list(r, self.box, nbrs.cell_size,
+                                               (self.cutoff + self.skin) ** 2, nbrs.idx.shape[1],
+                                               nbrs.cell_list_capacity)
+        err = nbrs.error.update(PEC.CELL_LIST_OVERFLOW, cell_over)
+        err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, row_over)
+        return dataclasses.replace(nbrs, idx=idx, reference_position=r, error=err)
+
+
+@functools.lru_cache(maxsize=32)
+def _cell_list_fns(box, cell_size, capacity_multiplier, x64):
+    if not np.all(cell_size < np.asarray(box) / 3.0):
+        return None
+    return partition.cell_list(jnp.asarray(box, jnp.float32), cell_size, capacity_multiplier)
+
+
+def _dense_list(r, box, cell_size, reach2, k: int, cap: int):
+    """The Dense list (N, K) of positions r (shifted) from jax-md's cell list (`_cell_ids`) of
+    capacity cap: the candidates of the 3 x 3 cells around each particle in jax-md's order, one
+    distance test each (closer than sqrt(reach2), not itself), compacted into the K slots.
+    Returns it with whether a cell held more than cap and whether a particle had more than K
+    neighbours (its extra neighbours are then dropped)."""
+    n = r.shape[0]
+    cand, keep, cell_overflow = _candidates(r, box, cell_size, reach2, cap)
+    count = _running_count(keep)  # (n, 9 cap): slot + 1 of each kept candidate
+    slot = jnp.where(keep, jnp.minimum(count - 1, k), k)  # k: a dump column, cut below
+    dest = (jnp.arange(n, dtype=jnp.int32)[:, None] * (k + 1) + slot).reshape(-1)
+    idx = jnp.full((n * (k + 1),), n, cand.dtype).at[dest].set(cand.reshape(-1))
+    return idx.reshape(n, k + 1)[:, :k], cell_overflow, jnp.max(count[:, -1]) > k
+
+
+def _candidates(r, box, cell_size, reach2, cap: int):
+    """(n, 9 cap) candidate ids of each particle (N where a cell slot is empty), which of them
+    are neighbours, and the cell list's overflow bit."""
+    n = r.shape[0]
+    ids, own_cell, (nx, ny), cell_overflow = _cell_ids(r, box, cell_size, cap)
+    cell = own_cell[:, None, :] + partition._neighboring_cells_arr(2)[None]
+    cell = jnp.mod(cell, jnp.array([nx, ny], jnp.int32))
+    flat = (cell[..., 0] + cell[..., 1] * nx).reshape(-1)  # jax-md's cell hash
+    cand = ids[flat].reshape(n, 9 * cap)
+    # The candidates' positions read by their ids, not from the cell list's position
+    # buffer (the same numbers): XLA fuses either gather into the distance test, and the
+    # buffer's, through the 3 x 3 cells' indices, cost 1.6x as much (BENCHMARKS "Where a
+    # step's time goes").
+    at = jnp.minimum(cand, n - 1)
+    d2 = (r[:, None, 0] - r[:, 0][at]) ** 2 + (r[:, None, 1] - r[:, 1][at]) ** 2
+    keep = (d2 < reach2) & (cand < n) & (cand != jnp.arange(n, dtype=cand.dtype)[:, None])
+    return cand, keep, cell_overflow
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
+def _occupancy(r, box, cell_size, reach2, cap: int):
+    """The most neighbours any particle has (an allocation's K before its headroom)."""
+    return jnp.max(jnp.sum(_candidates(r, box, cell_size, reach2, cap)[1], axis=1))
+
+
+_dense_list_jit = jax.jit(_dense_list, static_argnums=(1, 2, 3, 4, 5))
+
+
+def _cell_geometry(box, min_cell_size):
+    """jax-md's cells (partition._cell_dimensions): their size (1, 2), the cells per side (1, 2)
+    int32, their number, and the hash's multipliers (1, 2) int32 (numpy)."""
+    box = np.reshape(np.asarray(box, jax.dtypes.canonicalize_dtype(np.float64)), (1, -1))  # as
+    # jax-md holds it (jnp.asarray: float32, or float64 with x64)
+    _, cell_size, per_side, cells = partition._cell_dimensions(2, box, min_cell_size)
+    mult = np.array([[1, per_side.ravel()[0]]], np.int32)  # partition._compute_hash_constants
+    return np.asarray(cell_size), np.asarray(per_side), cells, mult
+
+
+def _cell_hashes_host(r, box, min_cell_size):
+    """The cell hash of each particle, `_cell_ids`' in numpy (the same float division and
+    truncation): for an allocation's cell capacity, nothing compiled."""
+    cell_size, per_side, _, mult = _cell_geometry(box, min_cell_size)
+    with np.errstate(invalid="ignore"):  # a non-finite position: some cell, as in jax-md
+        index = np.mod((r / cell_size.astype(r.dtype)).astype(np.int32), per_side)
+    return np.sum(index * mult, axis=1, dtype=np.int32)
 
 
 def _cell_ids(r, box, min_cell_size, capacity: int):
@@ -271,12 +379,9 @@ def _cell_ids(r, box, min_cell_size, capacity: int):
     pairs through a comparator, here the pairs are packed into one int32 key (hash N + index), whose
     sort is 7x faster on the CPU (0.11 against 0.81 ms for 6,208 particles), where they fit."""
     n = r.shape[0]
-    box = np.reshape(np.asarray(box, jax.dtypes.canonicalize_dtype(np.float64)), (1, -1))  # as
-    # jax-md holds it (jnp.asarray: float32, or float64 with x64)
-    _, cell_size, per_side, cells = partition._cell_dimensions(2, box, min_cell_size)
+    cell_size, per_side, cells, mult = _cell_geometry(box, min_cell_size)
     index = jnp.mod(jnp.array(r / cell_size, dtype=jnp.int32), per_side)
-    hashes = jnp.sum(index * partition._compute_hash_constants(2, per_side).reshape(1, 2), axis=1,
-                     dtype=jnp.int32)
+    hashes = jnp.sum(index * mult, axis=1, dtype=jnp.int32)
     if cells * n < PACKED_SORT_LIMIT:
         key = jax.lax.sort(hashes * n + jnp.arange(n, dtype=jnp.int32))
         sorted_id, sorted_hash = key % n, key // n

@@ -193,3 +193,46 @@ def test_cell_fill_is_jax_mds_cell_list_element_for_element(monkeypatch):
             assert (ny, nx, cap) == theirs.id_buffer.shape[:3]
             if not full:  # (an overflowed list is thrown away: its slots collide)
                 np.testing.assert_array_equal(np.asarray(ids), np.asarray(theirs.id_buffer).reshape(-1, cap))
+
+
+def test_allocation_is_jax_mds_list_element_for_element():
+    """allocate() sizes the list on the host with jax-md's rules and builds it with the step's
+    rebuild: the cell capacity, K, the error bits and every slot must be what jax-md's own
+    allocate gives (`_jax_md_allocate`), with and without extra capacity, growing from a list,
+    in a crowded layout and in one whose K is capped at N - 1."""
+    rng = np.random.default_rng(4)
+    pos = rng.uniform([0.0, 0.0], [1.0, 0.6], size=(900, 2))
+    crowded = pos.copy()
+    crowded[:80] = 0.5 + 0.03 * rng.uniform(size=(80, 2))
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.04, skin=0.01)
+    few = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.25, skin=0.0)
+    grown_from = s.allocate(jnp.asarray(pos), extra_capacity=40)
+    cases = [(s, pos, 0, None), (s, pos, 8, None), (s, crowded, 3, None), (s, pos, 0, grown_from),
+             (few, 0.3 + 0.2 * pos[:30], 0, None)]  # within 0.25 of each other
+    for search, p, extra, grow in cases:
+        r = search._shift(jnp.asarray(p))
+        ours = search.allocate(jnp.asarray(p), extra_capacity=extra, grow_from=grow)
+        with jax.numpy_rank_promotion("allow"):  # jax-md broadcasts implicitly
+            theirs = search._jax_md_allocate(r, extra, grow)
+        assert (ours.cell_list_capacity, ours.max_occupancy, ours.cell_size) == (
+            theirs.cell_list_capacity, theirs.max_occupancy, theirs.cell_size)
+        assert int(ours.error.code) == int(theirs.error.code)
+        np.testing.assert_array_equal(np.asarray(ours.idx), np.asarray(theirs.idx))
+        np.testing.assert_array_equal(np.asarray(ours.reference_position), np.asarray(r))
+        assert _pairs(ours, len(p)) == brute_force_pairs(p, search.cutoff + search.skin)
+    assert few.allocate(jnp.asarray(cases[-1][1])).idx.shape[1] == 29  # N - 1
+
+
+def test_a_list_allocated_again_reuses_the_compiled_program():
+    """Two allocations of one search at the same shapes have the same static fields, so a jitted
+    function of the list (a rollout's chunk) is compiled once for both: a reallocation to a
+    capacity seen before, or a second run with the same step, does not recompile."""
+    rng = np.random.default_rng(5)
+    pos = jnp.asarray(rng.uniform([0.0, 0.0], [1.0, 0.6], size=(500, 2)))
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.04, skin=0.01)
+    f = jax.jit(lambda r, nb: s.update(r, nb).idx)
+    first, again = s.allocate(pos), s.allocate(pos)
+    np.testing.assert_array_equal(np.asarray(f(pos + 0.01, first)), np.asarray(f(pos + 0.01, again)))
+    assert f._cache_size() == 1
+    f(pos, s.allocate(pos, extra_capacity=8))  # another K: its own program
+    assert f._cache_size() == 2
