@@ -125,7 +125,8 @@ class ForwardModel:
                                                   self.scene.steps_per_frame, checkpoint=True)
             return (st, nb), (self.observables(st, params), rep["first_bad_step"] >= 0)
 
-        state0 = step.prime(self.state0, params, self.nbrs0)  # Verlet: the rates at t = 0
+        # Verlet: the rates at t = 0 (nbrs0 is always allocated at state0: `allocate`)
+        state0 = step.prime(self.state0, params, self.nbrs0, fresh=True)
         (st, nb), (series, bad) = jax.lax.scan(frame, (state0, self.nbrs0),
                                                jnp.arange(self.n_frames))
         series = jnp.concatenate([self.observables(self.state0, params)[None], series])  # (F+1, C)

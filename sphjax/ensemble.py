@@ -10,6 +10,7 @@ tests/ensemble/test_multihost.py).
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import sys
 import time as _time
@@ -160,7 +161,8 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     states = shard(_stack(state0, n_pad), mesh)
     params = shard(_pad(params, n_pad), mesh)
     nbrs = shard(_stack(search.allocate(state0.position), n_pad), mesh)
-    prime = jax.jit(jax.vmap(step.prime))  # one-evaluation schemes: each member's rates at t = 0
+    # one-evaluation schemes: each member's rates at t = 0, with the list allocated at its start
+    prime = jax.jit(jax.vmap(functools.partial(step.prime, fresh=True)))
     states0, states = states, prime(states, params, nbrs)
     if on_frame:
         on_frame(0, _rows(to_host(states), n_b))

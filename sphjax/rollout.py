@@ -138,9 +138,11 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     search = neighbor_search(scene)
     chunk = make_chunk(step, scene.steps_per_frame, probes)
     state = initial_state(scene, particles)
+    fresh = nbrs is None  # the list is allocated here, at these positions
     nbrs = search.allocate(state.position) if nbrs is None else nbrs
     prime = getattr(step, "prime", None)  # one-evaluation schemes: the rates at t = 0
-    prime = jax.jit(prime) if prime is not None else (lambda s, p, nb: s)
+    prime = (jax.jit(functools.partial(prime, fresh=fresh)) if prime is not None
+             else (lambda s, p, nb: s))
     state0, state = state, prime(state, params, nbrs)
     if on_probes:
         on_probes(np.zeros(1), jax.tree.map(lambda a: np.asarray(a)[None], probes(state, params)))

@@ -219,12 +219,16 @@ def make_step(scene, particles, *, axis_name=None):
             diag.update(newly_excluded=bad, excluded_where=where)
         return new, nbrs, diag
 
-    def prime(state: State, params, nbrs):
+    def prime(state: State, params, nbrs, *, fresh: bool = False):
         """The state with `rates` filled by one evaluation at t^n (the one-evaluation schemes
-        carry it); unchanged for the predictor-corrector."""
+        carry it); unchanged for the predictor-corrector. fresh: nbrs was allocated at
+        state.position (rollouts, ensembles and fits prime the list they have just allocated),
+        so its update would rebuild nothing and is left out: its rebuild branch is not
+        compiled (the lab case's first evaluation 2.0 -> 0.8 s) nor, under vmap, run."""
         if scene.integrator != "verlet" or state.rates is not None:
             return state
-        nbrs = search.update(state.position, nbrs)  # the list of these positions
+        if not fresh:
+            nbrs = search.update(state.position, nbrs)  # the list of these positions
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
         k, _ = rates(y, state.time, params, nbrs)
         return state.replace(rates=k)

@@ -57,3 +57,21 @@ def test_density_diffusion_is_traced_only_when_asked():
     for form in ("molteni", "fourtakas"):
         on = _jaxpr("dam_break", f'physics.density_diffusion="{form}"')
         assert on["scope:density_diffusion"] > 0
+
+
+def test_priming_a_list_just_allocated_compiles_no_rebuild():
+    """A one-evaluation scheme's first rates (`step.prime`) from a list allocated at those
+    positions: with fresh=True the list's update, which would rebuild nothing, is left out of
+    the program (no sort of the cell fill), and the rates are the same."""
+    cfg = case.load("cases/lab_gate.toml", ["dp=0.04", 'integrator="verlet"'])
+    scene, particles, params = case.build(cfg)
+    state = rollout.initial_state(scene, particles)
+    nbrs = neighbor_search(scene).allocate(state.position)
+    step = make_step(scene, particles)
+    programs = {fresh: jax.jit(lambda s, p, nb, fresh=fresh: step.prime(s, p, nb, fresh=fresh))
+                for fresh in (False, True)}
+    hlo = {f: fn.lower(state, params, nbrs).as_text() for f, fn in programs.items()}
+    assert "stablehlo.sort" in hlo[False] and "stablehlo.sort" not in hlo[True]
+    primed = {f: fn(state, params, nbrs).rates for f, fn in programs.items()}
+    for a, b in zip(jax.tree.leaves(primed[False]), jax.tree.leaves(primed[True])):
+        assert (a == b).all()
