@@ -5,7 +5,9 @@
 Lab case, loss = eq. 26 on sediment heights at x = 0.05, 0.14 m every 0.02 s, gradient with
 respect to (mu_B, tau_B): by reverse mode through the checkpointed rollout (jax.value_and_grad)
 and by forward mode (two tangents, what `Fit` uses for Adam with up to three parameters:
-calibrate/evaluate.py FORWARD_GRAD_MAX). Memory: XLA's own accounting of the compiled programs
+calibrate/evaluate.py FORWARD_GRAD_MAX). The forward and reverse mode run on the case's neighbour
+list, forward mode on the same list with its wall sub-lists (`ForwardModel.nbrs0_ad`), as in a fit.
+Memory: XLA's own accounting of the compiled programs
 (temporary buffers), per step. The calls alternate over the repeats (medians). Prints JSON and a
 Markdown row; asserts nothing. --fusions: instead of timing, the number of XLA fusions in each
 compiled loop body (the step's is the largest; reverse mode has a forward and a backward sweep)
@@ -64,11 +66,11 @@ def main():
     fit = Fit(cfg, obs, ["sediment.mu_B", "sediment.tau_B"], bounds=[[0.05, 5.0], [5.0, 500.0]])
     z = fit.to_z([0.3, 60.0])
     fns = dict(forward=jax.jit(lambda z: fit._cost_aux(z)[0]),
-               reverse=jax.jit(jax.value_and_grad(fit._cost_aux, has_aux=True)),
+               reverse=jax.jit(fit._value_and_grad_reverse),
                forward_mode=jax.jit(fit._value_and_grad_forward))
     if a.fusions:
-        fns["one_tangent"] = jax.jit(lambda z: jax.jvp(lambda z: fit._cost_aux(z)[0], (z,),
-                                                       (jnp.ones_like(z),)))
+        fns["one_tangent"] = jax.jit(lambda z: jax.jvp(
+            lambda z: fit._cost_aux(z, tangent=True)[0], (z,), (jnp.ones_like(z),)))
         for k, f in fns.items():
             bodies, roots = loop_fusions(f.lower(z).compile().as_text())
             print(json.dumps(dict(program=k, loop_body_fusions=bodies, step_fusion_roots=roots)))

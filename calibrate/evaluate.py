@@ -9,6 +9,7 @@ eq. 26 for unit weights), `lsq` r_i = w_i (pred_i - obs_i).
 """
 from __future__ import annotations
 
+import functools
 import time
 
 import jax
@@ -95,11 +96,12 @@ class Evaluations:
     def to_z(self, p):
         return self.project(jnp.log(jnp.asarray(p, self.lo.dtype)))
 
-    def _residuals(self, z, step=None):
+    def _residuals(self, z, step=None, tangent=False):
+        """tangent: for a forward-mode program (jvp, jacfwd: the model's list for those)."""
         self.traces += 1
         p = self.to_params(z)
         params = self.params.replace(**{f: p[i] for i, f in enumerate(self.fields)})
-        pred, aux = self.model.forward(params, step=step)
+        pred, aux = self.model.forward(params, step=step, tangent=tangent)
         return self.rw * (pred - self.obs_v), (pred, aux)
 
     def _residuals_batch(self, zs):
@@ -109,11 +111,11 @@ class Evaluations:
         return jax.vmap(one, axis_name=AXIS)(zs)
 
     def _residuals_with_r(self, z):
-        r, aux = self._residuals(z)
+        r, aux = self._residuals(z, tangent=True)
         return r, (r, aux)
 
-    def _cost_aux(self, z):
-        r, aux = self._residuals(z)
+    def _cost_aux(self, z, tangent=False):
+        r, aux = self._residuals(z, tangent=tangent)
         return 0.5 * jnp.sum(r * r), aux
 
     def error(self, r) -> float:
@@ -130,9 +132,10 @@ class Evaluations:
         self._res_fn = jax.jit(self._residuals)
         self._res_batch_fn = jax.jit(self._residuals_batch)
         self._jac_ad_fn = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
-        self._jvp_fn = jax.jit(lambda z, v: jax.jvp(self._residuals, (z,), (v,), has_aux=True))
+        tangent = functools.partial(self._residuals, tangent=True)
+        self._jvp_fn = jax.jit(lambda z, v: jax.jvp(tangent, (z,), (v,), has_aux=True))
         self._vg_fn = jax.jit(self._value_and_grad_forward if self._forward_grad
-                              else jax.value_and_grad(self._cost_aux, has_aux=True))
+                              else self._value_and_grad_reverse)
 
     @property
     def _forward_grad(self) -> bool:
@@ -149,9 +152,15 @@ class Evaluations:
         """((cost, aux), grad) as jax.value_and_grad gives it, by forward mode: one tangent per
         parameter, vmapped through one rollout (no checkpoint, no per-step memory)."""
         basis = jnp.eye(z.shape[0], dtype=z.dtype)
-        cost, dcost, aux = jax.vmap(
-            lambda v: jax.jvp(self._cost_aux, (z,), (v,), has_aux=True))(basis)
+        cost = functools.partial(self._cost_aux, tangent=True)
+        cost, dcost, aux = jax.vmap(lambda v: jax.jvp(cost, (z,), (v,), has_aux=True))(basis)
         return (cost[0], jax.tree.map(lambda a: a[0], aux)), dcost
+
+    def _value_and_grad_reverse(self, z):
+        """((cost, aux), grad) by jax.value_and_grad (reverse mode, checkpointed steps), on the
+        forward's list: the sub-lists' indices would be saved at every step (0.16 -> 0.23 MB per
+        step) for a time within the noise (0.80-0.98)."""
+        return jax.value_and_grad(self._cost_aux, has_aux=True)(z)
 
     def _call(self, fn, aux_of, *args):
         for attempt in range(GROW_ATTEMPTS + 1):

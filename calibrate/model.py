@@ -13,6 +13,7 @@ rollout (axis sphjax.ensemble.AXIS), whose members rebuild their neighbour lists
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -56,6 +57,12 @@ class ForwardModel:
         # first_bad_step of the report), as an instability does.
         self.state0 = rollout.initial_state(scene, particles).replace(active=None)
         self.search = neighbor_search(scene)
+        # The forward-mode programs' list (`forward(..., tangent=True)`: LM's Jacobian, Adam's
+        # gradient, a directional derivative) has the wall sub-lists whatever their share: the
+        # wall terms' tangents over every slot cost more than the sub-lists' own pass (the lab
+        # case at dp 0.02: its forward-mode gradient 0.77-0.85, where the forward alone would
+        # be 1.2x slower: BENCHMARKS "Gradient cost").
+        self.search_ad = dataclasses.replace(self.search, sublist_max_share=1.0)
         self.allocate(capacity_multiplier)
         frame_dt = scene.steps_per_frame * scene.dt
         self.n_frames = max(1, int(math.ceil(obs.t.max() / frame_dt - 1e-9)))
@@ -90,16 +97,19 @@ class ForwardModel:
         self.b = 2.0 * scene.h
 
     def allocate(self, capacity_multiplier: float):
-        """(Re)allocate the neighbour list: the case's capacity times capacity_multiplier."""
+        """(Re)allocate the neighbour lists (the forward's and the differentiated programs'):
+        the case's capacity times capacity_multiplier."""
         self.nbrs0 = self.search.allocate(self.state0.position)
         extra = int(math.ceil(self.nbrs0.idx.shape[1] * (capacity_multiplier - 1.0)))
         if extra:
             self.nbrs0 = self.search.allocate(self.state0.position, extra_capacity=extra)
+        self.nbrs0_ad = self.search_ad.allocate(self.state0.position, extra_capacity=extra)
         self.capacity = int(self.nbrs0.idx.shape[1])
 
     def grow_sublists(self):
-        """Twice the rows of the list's sub-lists and 4 more slots, K kept (their own overflow)."""
+        """Twice the rows of the lists' sub-lists and 4 more slots, K kept (their own overflow)."""
         self.nbrs0 = self.search.grow_sublists(self.nbrs0)
+        self.nbrs0_ad = self.search_ad.grow_sublists(self.nbrs0_ad)
 
     def observables(self, state, params):
         nf, dp = self.scene.n_fluid, self.scene.dp
@@ -113,8 +123,10 @@ class ForwardModel:
                  if self.probe_specs else [])
         return jnp.concatenate([sed_h, fs_h, wf[None], sf[None], *probe])
 
-    def forward(self, params, *, step=None):
+    def forward(self, params, *, step=None, tangent: bool = False):
+        """tangent: a forward-mode program pushes tangents through this (its list nbrs0_ad)."""
         step = step or self.step
+        nbrs0 = self.nbrs0_ad if tangent else self.nbrs0
 
         def frame(carry, k):
             st, nb = carry
@@ -126,8 +138,8 @@ class ForwardModel:
             return (st, nb), (self.observables(st, params), rep["first_bad_step"] >= 0)
 
         # Verlet: the rates at t = 0 (nbrs0 is always allocated at state0: `allocate`)
-        state0 = step.prime(self.state0, params, self.nbrs0, fresh=True)
-        (st, nb), (series, bad) = jax.lax.scan(frame, (state0, self.nbrs0),
+        state0 = step.prime(self.state0, params, nbrs0, fresh=True)
+        (st, nb), (series, bad) = jax.lax.scan(frame, (state0, nbrs0),
                                                jnp.arange(self.n_frames))
         series = jnp.concatenate([self.observables(self.state0, params)[None], series])  # (F+1, C)
         col = jnp.asarray(self.column)

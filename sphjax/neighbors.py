@@ -121,6 +121,7 @@ class NeighborSearch:
     skin: float
     capacity_multiplier: float = 1.25
     n_fluid: int = 0  # > 0: build the sub-lists (Neighbors.wall_rows etc.) with every list
+    sublist_max_share: float = SUBLIST_MAX_SHARE  # no sub-lists above this share of wall rows
 
     def _fn(self):
         return _neighbor_fn(tuple(self.box), self.cutoff, self.skin, self.capacity_multiplier)
@@ -238,7 +239,7 @@ class NeighborSearch:
             if old is not None:
                 width = max(width, min(hi - lo, 2 * old.shape[0]))
                 slots = max(slots, min(idx.shape[1], old.shape[1] + 4))
-            if name == "wall" and width > SUBLIST_MAX_SHARE * nf:
+            if name == "wall" and width > self.sublist_max_share * nf:
                 # most rows touch a wall: the sums over every slot
                 return without_sublists(nbrs)
             rows, cols = _sublist_host(idx, lo, hi, other, width, slots)

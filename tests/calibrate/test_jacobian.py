@@ -119,3 +119,20 @@ def test_adams_forward_mode_gradient_is_the_residuals_jacobian_times_residuals(s
     np.testing.assert_allclose(float(cost), 0.5 * r @ r, rtol=1e-4)  # float32, summed apart
     np.testing.assert_allclose(np.asarray(pred), np.asarray(pred_j), rtol=1e-5)
     np.testing.assert_allclose(np.asarray(grad), J.T @ r, rtol=2e-3)
+
+
+def test_differentiated_programs_run_on_the_wall_sub_lists_with_the_same_residuals(small_fit):
+    """The fit's forward runs on the case's list (this coarse lab case: no wall sub-lists, most
+    rows touch a wall), its forward-mode programs on the same list with the sub-lists (their
+    wall terms' tangents over every slot cost more): the same K and slots, and the residuals of
+    both to float32 round-off (the wall terms summed in another order)."""
+    fit = small_fit
+    plain, ad = fit.model.nbrs0, fit.model.nbrs0_ad
+    assert plain.wall_idx is None and ad.wall_idx is not None
+    np.testing.assert_array_equal(np.asarray(plain.idx), np.asarray(ad.idx))
+    assert plain.cell_list_capacity == ad.cell_list_capacity
+    z = fit.to_z(2 * np.array(list(TRUTH.values())))
+    r_plain, _ = fit._res(z)
+    r_ad, jv, _ = fit._jvp(z, np.ones(len(z)))
+    assert np.abs(np.asarray(r_plain)).max() > 1e-3 and np.all(np.isfinite(np.asarray(jv)))
+    np.testing.assert_allclose(np.asarray(r_ad), np.asarray(r_plain), rtol=1e-4, atol=1e-6)
