@@ -42,14 +42,16 @@ def one(n: float, steps: int, chunks: int, precision: str, out: str) -> dict:
     assert scene.n_frames * scene.steps_per_frame == steps, (scene.n_frames, scene.steps_per_frame)
     step = make_step(scene, particles)
     state = rollout.initial_state(scene, particles)
+    t0 = time.perf_counter()
     nbrs = neighbor_search(scene).allocate(state.position)
+    alloc_s = time.perf_counter() - t0
     summary = rollout.simulate(scene, particles, params, step=step, nbrs=nbrs, progress=False)
     chunk = rollout.make_chunk(step, scene.steps_per_frame)  # the program simulate ran
     mem = chunk.lower(state, params, nbrs).compile().memory_analysis()
     final = np.asarray(summary["final_state"].position[: scene.n_fluid], np.float64)
     np.save(out, final)
     return dict(precision=precision, n_fluid=scene.n_fluid, n_total=scene.n_total, dp=scene.dp,
-                dt=scene.dt, steps=steps, build_s=build_s, wall_s=summary["wall_s"],
+                dt=scene.dt, steps=steps, build_s=build_s, alloc_s=alloc_s, wall_s=summary["wall_s"],
                 first_chunk_s=summary["first_chunk_s"],
                 particle_steps_per_s=summary["particle_steps_per_s"],
                 reallocations=summary["reallocations"],
