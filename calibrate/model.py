@@ -108,8 +108,9 @@ class ForwardModel:
 
     def grow_sublists(self):
         """Twice the rows of the lists' sub-lists and 4 more slots, K kept (their own overflow)."""
-        self.nbrs0 = self.search.grow_sublists(self.nbrs0)
-        self.nbrs0_ad = self.search_ad.grow_sublists(self.nbrs0_ad)
+        for name, search in (("nbrs0", self.search), ("nbrs0_ad", self.search_ad)):
+            if getattr(self, name).wall_idx is not None:  # (a list without them did not run out)
+                setattr(self, name, search.grow_sublists(getattr(self, name)))
 
     def observables(self, state, params):
         nf, dp = self.scene.n_fluid, self.scene.dp

@@ -173,12 +173,16 @@ class NeighborSearch:
         n, mult = r.shape[0], self.capacity_multiplier
         reach2 = (self.cutoff + self.skin) ** 2
         cell_size = self._cell_size()
-        fill = np.bincount(_cell_hashes_host(np.asarray(r), self.box, cell_size)).max()
-        cap = int(fill * mult)  # jax-md's _estimate_cell_capacity
+        # jax-md's _estimate_cell_capacity counts the fullest cell on the grid of the cells'
+        # actual size taken as the least size again (float32 can make it one cell coarser)
+        actual = _cell_geometry(self.box, cell_size)[0]
+        fill = np.bincount(_cell_hashes_host(np.asarray(r), self.box, actual)).max()
+        cap = int(fill * mult)
         occupancy = int(_occupancy(r, tuple(self.box), cell_size, reach2, cap))
+        real = np.float64 if jax.config.jax_enable_x64 else np.float32  # jnp's, as jax-md has it
 
         def k_of(cap, extra):  # neighbor_list's allocate (Dense, self masked)
-            return min(int(occupancy * mult + extra), 9 * cap, n - 1)
+            return min(int(real(occupancy) * real(mult) + real(extra)), 9 * cap, n - 1)
 
         k = k_of(cap, 0)
         want = self._want(k, extra_capacity, grow_from)
@@ -303,8 +307,8 @@ class NeighborSearch:
 
 @functools.lru_cache(maxsize=32)
 def _cell_list_fns(box, cell_size, capacity_multiplier, x64):
-    if not np.all(cell_size < np.asarray(box) / 3.0):
-        return None
+    if not np.all(np.float32(cell_size) < np.asarray(box, np.float32) / np.float32(3.0)):
+        return None  # (jax-md's test, in its float32)
     return partition.cell_list(jnp.asarray(box, jnp.float32), cell_size, capacity_multiplier)
 
 
@@ -354,8 +358,8 @@ _dense_list_jit = jax.jit(_dense_list, static_argnums=(1, 2, 3, 4, 5))
 def _cell_geometry(box, min_cell_size):
     """jax-md's cells (partition._cell_dimensions): their size (1, 2), the cells per side (1, 2)
     int32, their number, and the hash's multipliers (1, 2) int32 (numpy)."""
-    box = np.reshape(np.asarray(box, jax.dtypes.canonicalize_dtype(np.float64)), (1, -1))  # as
-    # jax-md holds it (jnp.asarray: float32, or float64 with x64)
+    box = np.reshape(np.asarray(box, np.float32), (1, -1))  # as jax-md holds it (float32, also
+    # with x64: partition.neighbor_list)
     _, cell_size, per_side, cells = partition._cell_dimensions(2, box, min_cell_size)
     mult = np.array([[1, per_side.ravel()[0]]], np.int32)  # partition._compute_hash_constants
     return np.asarray(cell_size), np.asarray(per_side), cells, mult
@@ -366,7 +370,7 @@ def _cell_hashes_host(r, box, min_cell_size):
     truncation): for an allocation's cell capacity, nothing compiled."""
     cell_size, per_side, _, mult = _cell_geometry(box, min_cell_size)
     with np.errstate(invalid="ignore"):  # a non-finite position: some cell, as in jax-md
-        index = np.mod((r / cell_size.astype(r.dtype)).astype(np.int32), per_side)
+        index = np.mod((r / cell_size).astype(np.int32), per_side)  # jnp's promotion
     return np.sum(index * mult, axis=1, dtype=np.int32)
 
 

@@ -141,8 +141,9 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     fresh = nbrs is None  # the list is allocated here, at these positions
     nbrs = search.allocate(state.position) if nbrs is None else nbrs
     prime = getattr(step, "prime", None)  # one-evaluation schemes: the rates at t = 0
-    prime = (jax.jit(functools.partial(prime, fresh=fresh)) if prime is not None
-             else (lambda s, p, nb: s))
+    prime = (functools.partial(jax.jit(prime, static_argnames="fresh"), fresh=fresh)
+             if prime is not None else (lambda s, p, nb: s))  # (jit of the step's own prime:
+    # runs that share a step share its compiled program)
     state0, state = state, prime(state, params, nbrs)
     if on_probes:
         on_probes(np.zeros(1), jax.tree.map(lambda a: np.asarray(a)[None], probes(state, params)))

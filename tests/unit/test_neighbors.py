@@ -195,20 +195,23 @@ def test_cell_fill_is_jax_mds_cell_list_element_for_element(monkeypatch):
                 np.testing.assert_array_equal(np.asarray(ids), np.asarray(theirs.id_buffer).reshape(-1, cap))
 
 
-def test_allocation_is_jax_mds_list_element_for_element():
-    """allocate() sizes the list on the host with jax-md's rules and builds it with the step's
-    rebuild: the cell capacity, K, the error bits and every slot must be what jax-md's own
-    allocate gives (`_jax_md_allocate`), with and without extra capacity, growing from a list,
-    in a crowded layout and in one whose K is capped at N - 1."""
+def _allocations_against_jax_md():
+    """Allocate on several layouts with ours and with jax-md's own allocate (called as the old
+    code did: twice, the second time to round K up): the cell capacity, K, the error bits and
+    every slot must be the same."""
     rng = np.random.default_rng(4)
     pos = rng.uniform([0.0, 0.0], [1.0, 0.6], size=(900, 2))
     crowded = pos.copy()
     crowded[:80] = 0.5 + 0.03 * rng.uniform(size=(80, 2))
     s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.04, skin=0.01)
     few = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.25, skin=0.0)
+    # a box whose cells jax-md's capacity estimate counts on a grid one cell coarser in y
+    # (floor(box / (box / cells)) in float32: 6 for 7)
+    coarse = NeighborSearch(origin=(0.0, 0.0), box=(0.65, 0.455), cutoff=0.06, skin=0.0)
     grown_from = s.allocate(jnp.asarray(pos), extra_capacity=40)
     cases = [(s, pos, 0, None), (s, pos, 8, None), (s, crowded, 3, None), (s, pos, 0, grown_from),
-             (few, 0.3 + 0.2 * pos[:30], 0, None)]  # within 0.25 of each other
+             (few, 0.3 + 0.2 * pos[:30], 0, None),  # within 0.25 of each other: K = N - 1
+             (coarse, rng.uniform(0.01, 0.44, size=(600, 2)), 0, None)]
     for search, p, extra, grow in cases:
         r = search._shift(jnp.asarray(p))
         ours = search.allocate(jnp.asarray(p), extra_capacity=extra, grow_from=grow)
@@ -220,7 +223,21 @@ def test_allocation_is_jax_mds_list_element_for_element():
         np.testing.assert_array_equal(np.asarray(ours.idx), np.asarray(theirs.idx))
         np.testing.assert_array_equal(np.asarray(ours.reference_position), np.asarray(r))
         assert _pairs(ours, len(p)) == brute_force_pairs(p, search.cutoff + search.skin)
-    assert few.allocate(jnp.asarray(cases[-1][1])).idx.shape[1] == 29  # N - 1
+    assert few.allocate(jnp.asarray(cases[4][1])).idx.shape[1] == 29  # N - 1
+
+
+def test_allocation_is_jax_mds_list_element_for_element():
+    """allocate() sizes the list on the host with jax-md's rules and builds it with the step's
+    rebuild: jax-md's list, with and without extra capacity, growing from a list, in a crowded
+    layout, one whose K is capped at N - 1, one whose capacity estimate jax-md takes on a
+    coarser grid."""
+    _allocations_against_jax_md()
+
+
+def test_allocation_is_jax_mds_list_in_float64(x64):
+    """The same in float64 (jax-md keeps its box, so its cells, in float32: at box 1.2 and a
+    0.05 reach float32 gives 24 cells where float64 would give 23)."""
+    _allocations_against_jax_md()
 
 
 def test_a_list_allocated_again_reuses_the_compiled_program():
