@@ -103,14 +103,15 @@ class ForwardModel:
         extra = int(math.ceil(self.nbrs0.idx.shape[1] * (capacity_multiplier - 1.0)))
         if extra:
             self.nbrs0 = self.search.allocate(self.state0.position, extra_capacity=extra)
-        self.nbrs0_ad = self.search_ad.allocate(self.state0.position, extra_capacity=extra)
+        self.nbrs0_ad = self.search_ad.with_sublists(self.nbrs0, extra)
         self.capacity = int(self.nbrs0.idx.shape[1])
 
     def grow_sublists(self):
         """Twice the rows of the lists' sub-lists and 4 more slots, K kept (their own overflow)."""
-        for name, search in (("nbrs0", self.search), ("nbrs0_ad", self.search_ad)):
-            if getattr(self, name).wall_idx is not None:  # (a list without them did not run out)
-                setattr(self, name, search.grow_sublists(getattr(self, name)))
+        if self.nbrs0.wall_idx is not None:  # (a list without them did not run out)
+            self.nbrs0 = self.search.grow_sublists(self.nbrs0)
+        if self.nbrs0_ad.wall_idx is not None:
+            self.nbrs0_ad = self.search_ad.grow_sublists(self.nbrs0_ad)
 
     def observables(self, state, params):
         nf, dp = self.scene.n_fluid, self.scene.dp

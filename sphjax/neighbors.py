@@ -138,7 +138,6 @@ class NeighborSearch:
             return self._allocate(position, extra_capacity, grow_from)
 
     def _allocate(self, position, extra_capacity, grow_from=None):
-        # Round capacity up to a multiple of 8 so reallocations reuse compiled shapes.
         r = self._shift(position)
         if self._cell_list_fns() is None:  # a box under 3 cells a side: jax-md's all-pairs list
             nbrs = self._jax_md_allocate(r, extra_capacity, grow_from)
@@ -148,9 +147,14 @@ class NeighborSearch:
                    else None)
         return self._host_sublists(Neighbors(**_base_fields(nbrs)), extra_capacity, outgrow)
 
+    def with_sublists(self, nbrs, extra_capacity: int = 0):
+        """nbrs's main list (its K, its cell list) with this search's sub-lists, sized as an
+        allocation with extra_capacity sizes them: `allocate` of the same positions and extra."""
+        return self._host_sublists(Neighbors(**_base_fields(nbrs)), extra_capacity, None)
+
     def _want(self, k, extra_capacity, grow_from):
         """The capacity asked for: jax-md's k + extra_capacity, never below the list it grows
-        from, rounded up to a multiple of 8."""
+        from, rounded up to a multiple of 8 (so that reallocations reuse compiled shapes)."""
         want = max(k + int(extra_capacity), 0 if grow_from is None else grow_from.idx.shape[1])
         return want + (-want) % 8
 
@@ -171,8 +175,7 @@ class NeighborSearch:
         allocates op by op, twice here (the second time to round K up): 2.3-3 s at every new
         particle count, most of it compiling its small operations (BENCHMARKS "Allocation")."""
         n, mult = r.shape[0], self.capacity_multiplier
-        reach2 = (self.cutoff + self.skin) ** 2
-        cell_size = self._cell_size()
+        reach2, cell_size = self.reach ** 2, self.reach  # (jax-md's cells are the reach wide)
         # jax-md's _estimate_cell_capacity counts the fullest cell on the grid of the cells'
         # actual size taken as the least size again (float32 can make it one cell coarser)
         actual = _cell_geometry(self.box, cell_size)[0]
@@ -190,21 +193,22 @@ class NeighborSearch:
             cap, k = cap + (want - k), k_of(cap + (want - k), want - k)
         idx, cell_over, row_over = _dense_list_jit(r, tuple(self.box), cell_size, reach2, k,
                                                    cap)
-        code = PEC.CELL_LIST_OVERFLOW * bool(cell_over) | PEC.NEIGHBOR_LIST_OVERFLOW * bool(row_over)
+        code = (PEC.CELL_LIST_OVERFLOW * bool(cell_over)
+                | PEC.NEIGHBOR_LIST_OVERFLOW * bool(row_over))
         err = partition.PartitionError(jnp.asarray(code, jnp.uint8))
         return partition.NeighborList(idx, r, err, cap, k, partition.Dense, cell_size,
                                       self._cell_list_fns(), self._fn().update)
 
-    def _cell_size(self):
-        """The cells' least size as jax-md holds it (the list's reach, 2h + skin)."""
-        return jax.lax.stop_gradient(self.cutoff) + jax.lax.stop_gradient(self.skin)
+    @property
+    def reach(self) -> float:
+        """The list's reach, 2h + skin: jax-md's cutoff + dr_threshold, its cells' least size."""
+        return self.cutoff + self.skin
 
     def _cell_list_fns(self):
         """jax-md's cell-list functions of this search (None when the box is under 3 cells a
         side: jax-md then lists all pairs), one per geometry: lists allocated again at a shape
         seen before then have the same static fields, and reuse its compiled programs."""
-        return _cell_list_fns(tuple(self.box), self._cell_size(), self.capacity_multiplier,
-                              jax.config.jax_enable_x64)
+        return _cell_list_fns(tuple(self.box), self.reach, self.capacity_multiplier)
 
     def grow(self, position, nbrs, overflowed, attempt: int):
         """The list to redo a chunk with: nbrs was the chunk's list (of `position`, its start),
@@ -297,16 +301,15 @@ class NeighborSearch:
     def _rebuild(self, r, nbrs):
         """The Dense list of positions r (shifted) at the list's capacity (`_dense_list`), with
         the list's overflow bits set as jax-md sets them."""
-        idx, cell_over, row_over = _dense_list(r, self.box, nbrs.cell_size,
-                                               (self.cutoff + self.skin) ** 2, nbrs.idx.shape[1],
-                                               nbrs.cell_list_capacity)
+        idx, cell_over, row_over = _dense_list(r, self.box, nbrs.cell_size, self.reach ** 2,
+                                               nbrs.idx.shape[1], nbrs.cell_list_capacity)
         err = nbrs.error.update(PEC.CELL_LIST_OVERFLOW, cell_over)
         err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, row_over)
         return dataclasses.replace(nbrs, idx=idx, reference_position=r, error=err)
 
 
 @functools.lru_cache(maxsize=32)
-def _cell_list_fns(box, cell_size, capacity_multiplier, x64):
+def _cell_list_fns(box, cell_size, capacity_multiplier):
     if not np.all(np.float32(cell_size) < np.asarray(box, np.float32) / np.float32(3.0)):
         return None  # (jax-md's test, in its float32)
     return partition.cell_list(jnp.asarray(box, jnp.float32), cell_size, capacity_multiplier)
