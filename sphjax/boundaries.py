@@ -22,7 +22,8 @@ Q_MIN = 0.01
 EPS_SUPPORT = 1e-6  # of the kernel's peak W(0), see wall_pressure
 
 
-def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity, rows=None):
+def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity, rows=None,
+                  flat=False):
     """Pressure of each boundary particle b, Pa, (Nb,): Adami, Hu & Adams (2012), eq. 27,
     the kernel average of its fluid neighbours plus the hydrostatic correction (static walls),
       p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / (sum_f W_bf + 1e-6 W(0)))
@@ -30,17 +31,26 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity, row
     idx: the Dense list (N, K), or with rows (B,) (neighbors.Neighbors.wet_rows, the boundary
     rows with a fluid neighbour, padded with N) their fluid neighbours (B, T) (wet_idx): the sum
     then runs over those rows only and every other boundary particle gets 0, as it would.
-    sphjax's addition to the paper's walls, see `wall_support`."""
+    sphjax's addition to the paper's walls, see `wall_support`. flat: gathers by
+    `pairs.take(..., flat=True)` (a vmapped batch on one device)."""
     n = position.shape[0]
     jb = idx[n_fluid:] if rows is None else idx
     own = slice(n_fluid, None) if rows is None else jnp.minimum(rows, n - 1)
     fluid = jb < n_fluid
     jc = jnp.where(fluid, jb, 0)
-    rx = position[own, None, 0] - position[jc, 0]
-    ry = position[own, None, 1] - position[jc, 1]
+    if flat:  # the coordinates as columns, gathered by pairs.take
+        x, y = position[:, 0], position[:, 1]
+        own_x, own_y = (x[own], y[own]) if rows is None else (
+            pairs_mod.take(x, own, True), pairs_mod.take(y, own, True))
+        rx = own_x[:, None] - pairs_mod.take(x, jc, True)
+        ry = own_y[:, None] - pairs_mod.take(y, jc, True)
+    else:
+        rx = position[own, None, 0] - position[jc, 0]
+        ry = position[own, None, 1] - position[jc, 1]
     q = jnp.sqrt(rx * rx + ry * ry) / h
     w = jnp.where(fluid, kernels.w(q, h), 0.0)
-    num = jnp.sum(w * (p[jc] - rho[jc] * gravity * ry), axis=1)
+    num = jnp.sum(w * (pairs_mod.take(p, jc, flat) - pairs_mod.take(rho, jc, flat) * gravity * ry),
+                  axis=1)
     # EPS_SUPPORT W(0) in the denominator fades p_b to 0 as the last fluid neighbour leaves the
     # support (relative bias 1e-6 otherwise). A bare num / den has the derivative num / den^2,
     # which overflows float32 when one neighbour sits at the support's edge (den ~ 1e-20):
@@ -84,7 +94,7 @@ def wall_support(pairs, f, n_fluid: int):
     E_k ~ 0.03 J/m (mean |v| ~ 1 cm/s). The repulsion stays as the paper's guard.
     """
     pr = f.p / (f.rho * f.rho)
-    coef = pairs_mod.shared(-pairs.gather(f.mass) * (pairs.own(pr) + pairs.gather(pr))
+    coef = pairs.shared(-pairs.gather(f.mass) * (pairs.own(pr) + pairs.gather(pr))
                             * pairs.f_wall)
     return coef * pairs.rx, coef * pairs.ry
 
@@ -116,5 +126,5 @@ def repulsion(pairs, normal, params, dp: float, *, two_sided=None):
     px = jnp.where(x < dp, partition(jnp.minimum(x, dp) / dp), 0.0)
     q = jnp.clip(y / dp, Q_MIN, 1.0)
     ry = params.wall_A * (1.0 - q) * jnp.reciprocal(jnp.sqrt(q))
-    mag = pairs_mod.shared(jnp.where(pairs.wall, px * ry, 0.0))
+    mag = pairs.shared(jnp.where(pairs.wall, px * ry, 0.0))
     return mag * nx, mag * ny

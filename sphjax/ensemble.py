@@ -140,7 +140,8 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     n_b = int(jax.tree.leaves(params)[0].shape[0])
     mesh = mesh or ensemble_mesh()
     n_pad = -(-n_b // mesh.devices.size) * mesh.devices.size
-    step = make_step(scene, particles, axis_name=AXIS)
+    # flat gathers on one device (pairs.take): across shards the flat index would cross them
+    step = make_step(scene, particles, axis_name=AXIS, flat_gathers=mesh.devices.size == 1)
     search = neighbor_search(scene)
     rank0 = jax.process_index() == 0
 
@@ -162,7 +163,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     params = shard(_pad(params, n_pad), mesh)
     nbrs = shard(_stack(search.allocate(state0.position), n_pad), mesh)
     # one-evaluation schemes: each member's rates at t = 0, with the list allocated at its start
-    prime = jax.jit(jax.vmap(functools.partial(step.prime, fresh=True)))
+    prime = jax.jit(jax.vmap(functools.partial(step.prime, fresh=True), axis_name=AXIS))
     states0, states = states, prime(states, params, nbrs)
     if on_frame:
         on_frame(0, _rows(to_host(states), n_b))

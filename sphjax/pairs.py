@@ -17,12 +17,14 @@ reduction, where (Nf, K, 2) arrays cost a reduction over the size-2 axis for eve
   f_wall F_ib on boundary neighbours within the support, else 0, 1/m^4
   vx, vy v_ij = v_i - v_j, m/s
   rows   None, or (for the wall pass, `build_wall`) the fluid row of each of the (W, S) rows
+  key    None, or a scalar that is the same for every member of a vmapped batch (`Pairs.shared`)
+  flat   static: gathers by `take(..., flat=True)` (a vmapped batch on one device)
 
 A term returns its pair expression: a (Nf, K) array for a scalar rate (density), a pair
 (x, y) of them for a vector rate (acceleration). `reduce_slots` sums any number of them over the
 slots. Excluded particles (State.active false) need no mask: they are parked out of every
-other particle's reach (step.parking_positions). `shared` marks a value that several
-expressions reuse (a term's coefficient, the per-particle fields), so that it and its
+other particle's reach (step.parking_positions). `shared` (`Pairs.shared`) marks a value that
+several expressions reuse (a term's coefficient, the per-particle fields), so that it and its
 derivative are computed once.
 """
 from __future__ import annotations
@@ -50,17 +52,54 @@ class Pairs:
     vx: jax.Array
     vy: jax.Array
     rows: jax.Array | None = None
+    key: jax.Array | None = None
+    flat: bool = dataclasses.field(default=False, metadata=dict(static=True))
+
+    def shared(self, x):
+        """`shared(x, key=self.key)`: x, computed once (see `shared`)."""
+        return shared(x, key=self.key)
 
     def gather(self, a):
         """a (N,) per particle -> (Nf, K), the neighbour's value in each slot; a scalar (a value
         every particle shares, e.g. the mass of a one-phase scene) stays a scalar."""
-        return a if jnp.ndim(a) == 0 else a[self.j]
+        return a if jnp.ndim(a) == 0 else take(a, self.j, self.flat)
 
     def own(self, a):
         """a (N,) per particle -> (Nf, 1), the row's own value, broadcast against the slots."""
         if self.rows is not None:
-            return a[self.rows][:, None]
+            return take(a, self.rows, self.flat)[:, None]
         return a[:self.j.shape[0], None]
+
+
+def take(a, idx, flat: bool = False):
+    """a[idx], a (N,) per particle and idx an integer array of particle indices.
+
+    flat: the call runs under a `vmap` whose members each have their own `a` and `idx` (an
+    ensemble's or a fit's batch on one device): JAX batches a[idx] into a gather of (member,
+    index) pairs, which XLA:CPU runs several times slower per element than a plain one (the lab
+    case's fit batch at dp 0.02: one member under vmap cost 1.74x its own run, 1.15-1.44x with
+    these gathers), so the batch gathers instead through one flat index into its (B N,)
+    values, idx + member N. Forward evaluation
+    only (no reverse mode: JAX's custom_vmap has no transpose); on a mesh of several devices
+    the flat index would cross the members' shards, so sharded batches keep the pairs."""
+    return _take_flat(a, idx) if flat else a[idx]
+
+
+@jax.custom_batching.custom_vmap
+def _take_flat(a, idx):
+    return a[idx]
+
+
+@_take_flat.def_vmap
+def _take_flat_vmap(axis_size, in_batched, a, idx):
+    a_batched, idx_batched = in_batched
+    if a_batched and idx_batched:
+        n = a.shape[1]
+        member = jnp.arange(axis_size, dtype=idx.dtype).reshape((-1,) + (1,) * (idx.ndim - 1))
+        return a.reshape(-1)[idx + member * n], True
+    if a_batched:
+        return a[:, idx], True
+    return a[idx], idx_batched
 
 
 def safe_norm(r2):
@@ -69,15 +108,18 @@ def safe_norm(r2):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
 
 
-def build(position, velocity, idx, *, n_fluid: int, h: float) -> Pairs:
-    """Pair quantities for the fluid rows of a Dense neighbour list `idx` (N, K)."""
+def build(position, velocity, idx, *, n_fluid: int, h: float, key=None, flat=False) -> Pairs:
+    """Pair quantities for the fluid rows of a Dense neighbour list `idx` (N, K). key, flat:
+    Pairs.key (the `shared` predicate's source) and Pairs.flat (`take`)."""
     n = position.shape[0]
     j = idx[:n_fluid]
     valid = j < n
     jc = jnp.where(valid, j, 0)
+    if flat:  # stored once: under vmap the fluid rows of (B, N, K) are not contiguous, and
+        jc = shared(jc, key)  # every gather recomputing the slice from them ran ~4x slower
     x, y = position[:, 0], position[:, 1]
-    rx = x[:n_fluid, None] - x[jc]
-    ry = y[:n_fluid, None] - y[jc]
+    rx = x[:n_fluid, None] - take(x, jc, flat)
+    ry = y[:n_fluid, None] - take(y, jc, flat)
     r2 = rx * rx + ry * ry
     q = safe_norm(r2) / h
     inside = valid & (q < kernels.SUPPORT)
@@ -88,10 +130,12 @@ def build(position, velocity, idx, *, n_fluid: int, h: float) -> Pairs:
     return Pairs(j=jc, fluid=fluid, wall=wall, rx=rx, ry=ry, r2=r2,
                  w=jnp.where(fluid, kernels.w(q, h), 0.0), f=jnp.where(fluid, f, 0.0),
                  f_wall=jnp.where(wall & inside, f, 0.0),
-                 vx=u[:n_fluid, None] - u[jc], vy=v[:n_fluid, None] - v[jc])
+                 vx=u[:n_fluid, None] - take(u, jc, flat), vy=v[:n_fluid, None] - take(v, jc, flat),
+                 key=key, flat=flat)
 
 
-def build_wall(position, velocity, wall_idx, rows, *, n_fluid: int, h: float) -> Pairs:
+def build_wall(position, velocity, wall_idx, rows, *, n_fluid: int, h: float, key=None,
+               flat=False) -> Pairs:
     """Pairs of the fluid rows `rows` (W,) with their boundary neighbours `wall_idx` (W, S)
     (neighbors.Neighbors): the wall terms' pass (fluid is all false; a padding row or slot,
     index N, is masked out). `own` reads the rows' values."""
@@ -100,15 +144,16 @@ def build_wall(position, velocity, wall_idx, rows, *, n_fluid: int, h: float) ->
     jc = jnp.where(wall, wall_idx, 0)
     own = jnp.minimum(rows, n - 1)
     x, y = position[:, 0], position[:, 1]
-    rx = x[own, None] - x[jc]
-    ry = y[own, None] - y[jc]
+    rx = take(x, own, flat)[:, None] - take(x, jc, flat)
+    ry = take(y, own, flat)[:, None] - take(y, jc, flat)
     r2 = rx * rx + ry * ry
     q = safe_norm(r2) / h
     f = jnp.where(wall & (q < kernels.SUPPORT), kernels.f_over_r(q, h), 0.0)
     u, v = velocity[:, 0], velocity[:, 1]
     zero = jnp.zeros_like(r2)
     return Pairs(j=jc, fluid=jnp.zeros_like(wall), wall=wall, rx=rx, ry=ry, r2=r2, w=zero, f=zero,
-                 f_wall=f, vx=u[own, None] - u[jc], vy=v[own, None] - v[jc], rows=own)
+                 f_wall=f, vx=take(u, own, flat)[:, None] - take(u, jc, flat),
+                 vy=take(v, own, flat)[:, None] - take(v, jc, flat), rows=own, key=key, flat=flat)
 
 
 def reduce_slots(*exprs):
@@ -138,7 +183,7 @@ def add(*exprs):
     return sum(exprs)
 
 
-def shared(x):
+def shared(x, key=None):
     """x (any pytree of arrays), unchanged: marks a value that several expressions reuse, so that
     it, and under differentiation its tangent, is computed once and stored.
 
@@ -153,16 +198,23 @@ def shared(x):
     paragraphs): the lab case's step 0.77-0.80 of its cost, the fit's forward rollout 0.71,
     its forward-mode gradient ~0.7, reverse mode ~0.77. On other platforms (GPU) it is the
     identity (`lax.platform_dependent`): the recomputation is XLA:CPU's, and a GPU conditional
-    reads its predicate back to the host."""
+    reads its predicate back to the host.
+
+    key: a scalar the predicate is made of (default: x's first element). Under `vmap` a
+    predicate that differs between the members turns the conditional into a select of both
+    branches, and the boundary goes: a vmapped step passes a key that is the same for every
+    member (`make_rates(..., axis_name)`: the evaluation's time, reduced over the batch), and
+    the cond stays a cond."""
     with jax.named_scope(SHARED):
-        return jax.lax.platform_dependent(x, cpu=_stored, default=lambda x: x)
+        return jax.lax.platform_dependent(x, cpu=lambda x: _stored(x, key),
+                                          default=lambda x: x)
 
 
-def _stored(x):
+def _stored(x, key):
     filled = [a for a in jax.tree.leaves(x) if a.size]
     if not filled:  # nothing to store (a list with no slots)
         return x
-    x0 = filled[0].ravel()[0]
+    x0 = filled[0].ravel()[0] if key is None else key
     return jax.lax.cond(x0 == x0, lambda a: a,
                         lambda a: jax.tree.map(jax.lax.optimization_barrier, a), x)
 

@@ -52,7 +52,7 @@ def _shared(a):
     return float(a[0]) if np.all(a == a[0]) else None
 
 
-def make_rates(scene, particles, boundary_motion=None):
+def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gathers=False):
     """rates(y, t, params, nbrs) for y = (position, velocity, density) of the fluid rows ->
     ((dr/dt, dv/dt, drho/dt), aux). nbrs: the neighbour list (neighbors.Neighbors; with its
     compact sub-lists the wall terms and the walls' pressure run over the rows that need them,
@@ -62,7 +62,12 @@ def make_rates(scene, particles, boundary_motion=None):
     neighbour slots in one pass (`pairs.reduce_slots`); the wall terms (repulsion, the walls'
     pressure, continuity and friction) in a pass over the wall rows, added to theirs. The
     velocity gradient of the rheology and the boundary pressure need their own passes first.
-    boundary_motion: the scene's `make_boundary_motion` (built here when not given)."""
+    boundary_motion: the scene's `make_boundary_motion` (built here when not given).
+    axis_name: the vmapped axis of a batch (make_step's): `pairs.shared`'s conditionals then
+    take their predicate from the evaluation's time reduced over the batch, the same for every
+    member, so that they stay conditionals under vmap (the lab case's fit batch at dp 0.02: a
+    batch of 3 cost 6x one run when they became selects). flat_gathers: the batch's gathers by
+    one flat index (pairs.take; a batch on one device)."""
     nf, h, dp = scene.n_fluid, scene.h, scene.dp
     dtype = jnp.dtype(scene.precision)
     # A value every particle shares (one phase, one dp) is kept as a scalar: no pair term gathers
@@ -89,12 +94,17 @@ def make_rates(scene, particles, boundary_motion=None):
         pos = jnp.concatenate([pos_f, wall_pos])
         vel = jnp.concatenate([vel_f, wall_vel])
         rho = jnp.concatenate([rho_f, wall_rho])
-        pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h)  # shared by every pass below
+        key = None if axis_name is None else jax.lax.pmax(jax.lax.stop_gradient(
+            jnp.asarray(t, pos.dtype)), axis_name)
+        flat = flat_gathers
+        # shared by every pass below
+        pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h, key=key, flat=flat)
         p = eos.pressure(rho, rho0, params.c0)
         if scene.wall_pressure:
             wet = wet_rows is not None  # the boundary rows with fluid near, or all of them
             p_wall = boundaries.wall_pressure(pos, p, rho, wet_idx if wet else idx, n_fluid=nf,
-                                              h=h, gravity=params.gravity, rows=wet_rows)
+                                              h=h, gravity=params.gravity, rows=wet_rows,
+                                              flat=flat)
             p = jnp.concatenate([p[:nf], p_wall])
             rho = jnp.concatenate([rho_f, eos.density(p_wall, wall_rho, params.c0)])
         f = Fields(rho=rho, p=p, c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=None,
@@ -109,7 +119,7 @@ def make_rates(scene, particles, boundary_motion=None):
             f = Fields(rho=rho, p=p, c=f.c, mass=mass, rho0=rho0_shared,
                        mu=jnp.concatenate([mu_f, jnp.full_like(wall_rho, params.mu_water)]))
 
-        f = pairs_mod.shared(f)  # gathered into every slot: computed once (pairs.shared)
+        f = pr.shared(f)  # gathered into every slot: computed once (pairs.shared)
         # every term's pair expression, one reduction per rate
         m = viscosity.m_ij(pr, h)
         pi = viscosity.artificial(pr, f, params, m, nf) if scene.artificial_viscosity else None
@@ -135,7 +145,8 @@ def make_rates(scene, particles, boundary_motion=None):
             xsph.correction(pr, f, params, nf) if scene.xsph else None)
         if wall_rows is not None:
             with jax.named_scope("walls"):
-                pw = pairs_mod.build_wall(pos, vel, wall_idx, wall_rows, n_fluid=nf, h=h)
+                pw = pairs_mod.build_wall(pos, vel, wall_idx, wall_rows, n_fluid=nf, h=h, key=key,
+                                          flat=flat)
                 wall_acc, wall_drho = pairs_mod.reduce_slots(*wall_terms(pw))
             acc = tuple(a.at[wall_rows].add(b, mode="drop") for a, b in zip(acc, wall_acc))
             if wall_drho is not None:
@@ -155,11 +166,14 @@ def make_rates(scene, particles, boundary_motion=None):
     return rates
 
 
-def make_step(scene, particles, *, axis_name=None):
+def make_step(scene, particles, *, axis_name=None, flat_gathers=None):
     """Pure step: (State, Params, NeighborList) -> (State, NeighborList, diag).
 
     axis_name: set when the step runs under `jax.vmap(..., axis_name=axis_name)` (ensembles):
-    the neighbour lists of the batch are then rebuilt together (NeighborSearch.update).
+    the neighbour lists of the batch are then rebuilt together (NeighborSearch.update), and the
+    rates keep their stored values under vmap (make_rates). flat_gathers (default: with
+    axis_name): the batch's gathers by one flat index (pairs.take), for a batch on one device;
+    forward evaluation only (a batch differentiated in reverse mode passes False).
 
     The scene's `integrator` picks the scheme (integrate.py): "predictor_corrector" (the
     paper's, two rate evaluations) or "verlet" (one; the state carries the last rates, see
@@ -174,7 +188,8 @@ def make_step(scene, particles, *, axis_name=None):
     """
     nf, dt = scene.n_fluid, scene.dt
     boundary_motion = make_boundary_motion(scene, particles)
-    rates = make_rates(scene, particles, boundary_motion)
+    flat_gathers = axis_name is not None if flat_gathers is None else flat_gathers
+    rates = make_rates(scene, particles, boundary_motion, axis_name, flat_gathers)
     search = neighbor_search(scene)
     rho0_f = jnp.asarray(particles.rho0[:nf], jnp.dtype(scene.precision))
     park = parking_positions(scene)

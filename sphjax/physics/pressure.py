@@ -7,13 +7,12 @@ m/s^2 once summed over the slots.
 """
 from __future__ import annotations
 
-from .. import pairs as pairs_mod
 from . import neighbour_pr
 
 
 def _apply(pairs, f, bracket):
     """-m_j bracket grad_i W_ij = -m_j bracket F_ij r_ij."""
-    coef = pairs_mod.shared(-pairs.gather(f.mass) * bracket * pairs.f)
+    coef = pairs.shared(-pairs.gather(f.mass) * bracket * pairs.f)
     return coef * pairs.rx, coef * pairs.ry
 
 

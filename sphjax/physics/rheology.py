@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .. import pairs as pairs_mod
 
 LAWS = ("newtonian", "bingham", "cross", "bingham_cross", "hbp")
 GDOT_FLOOR = 1e-6  # 1/s: keeps gdot^(n-1) finite for shear-thinning HB at rest
@@ -28,7 +27,7 @@ def velocity_gradient(pairs, f, n_fluid: int):
 
     Returns L (Nf, 2, 2) with L[a, b] = d v_a / d x_b (its own reduction over the slots: the
     viscosity it gives enters the other terms' pair expressions)."""
-    c = pairs_mod.shared(-pairs.gather(f.mass / f.rho) * pairs.f)
+    c = pairs.shared(-pairs.gather(f.mass / f.rho) * pairs.f)
     cu, cv = c * pairs.vx, c * pairs.vy
     ux, uy, vx, vy = (jnp.sum(e, axis=1) for e in (cu * pairs.rx, cu * pairs.ry, cv * pairs.rx, cv * pairs.ry))
     return jnp.stack([jnp.stack([ux, uy], -1), jnp.stack([vx, vy], -1)], -2)

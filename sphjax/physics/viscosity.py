@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .. import pairs as pairs_mod
 from . import neighbour_c
 
 
@@ -37,6 +36,6 @@ def laminar(pairs, f, n_fluid: int, h: float, *, grad_f=None, mu_j=None):
     rg = pairs.r2 * grad_f  # r_ij . grad_i W_ij = |r_ij|^2 F_ij
     mu = pairs.own(f.mu) + (pairs.gather(f.mu) if mu_j is None else mu_j)
     rho = pairs.own(f.rho) + pairs.gather(f.rho)
-    coef = pairs_mod.shared(4.0 * pairs.gather(f.mass) * mu * rg
+    coef = pairs.shared(4.0 * pairs.gather(f.mass) * mu * rg
                             / (rho * rho * (pairs.r2 + ETA2 * h * h)))
     return coef * pairs.vx, coef * pairs.vy

@@ -5,10 +5,9 @@ the correction term in m/s once summed over the slots.
 """
 from __future__ import annotations
 
-from .. import pairs as pairs_mod
 
 
 def correction(pairs, f, params, n_fluid: int):
     rhobar = 0.5 * (pairs.own(f.rho) + pairs.gather(f.rho))
-    coef = pairs_mod.shared(-params.eps_xsph * pairs.gather(f.mass) * pairs.w / rhobar)
+    coef = pairs.shared(-params.eps_xsph * pairs.gather(f.mass) * pairs.w / rhobar)
     return coef * pairs.vx, coef * pairs.vy
