@@ -67,7 +67,6 @@ class Evaluations:
         scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
         self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
         self.traces = 0  # incremented when the residual function is (re)traced
-        self.batch_mode = "map" if jax.default_backend() == "cpu" else "vmap"  # _residuals_batch
         self._compile()
 
     @staticmethod
@@ -106,14 +105,10 @@ class Evaluations:
         return self.rw * (pred - self.obs_v), (pred, aux)
 
     def _residuals_batch(self, zs):
-        """_residuals over the rows of zs in one compiled program. On the CPU the members run
-        one after another in it (`jax.lax.map`): the lab case at dp 0.02, batches of 3 and 8
-        members cost 0.73 and 0.77 of one vmapped rollout (BENCHMARKS "Batched runs");
-        elsewhere one vmapped rollout, whose members rebuild their neighbour lists together
-        (one lax.cond for the batch, as in sphjax.ensemble). `batch_mode` says which ("map",
-        "vmap")."""
-        if self.batch_mode == "map":
-            return jax.lax.map(self._residuals, zs)
+        """_residuals over the rows of zs in one vmapped rollout, whose members rebuild their
+        neighbour lists together (one lax.cond for the batch, as in sphjax.ensemble). (Its
+        members in turn, `jax.lax.map`, measured the same on the CPU: BENCHMARKS "Batched
+        runs".)"""
         one = lambda z: self._residuals(z, step=self.model.step_batched)  # noqa: E731
         return jax.vmap(one, axis_name=AXIS)(zs)
 

@@ -1,7 +1,6 @@
 """Jacobians for LM: the batched finite differences equal run-by-run ones, `--jacobian auto`
 turns to differences when the exact Jacobian points the wrong way and records it per iteration,
 the agreement test itself, and the global start on a rough 2-D cost."""
-import jax
 import numpy as np
 import pytest
 
@@ -20,27 +19,20 @@ def small_fit():
     return Fit(cfg, obs, NAMES, bounds=BOUNDS, log=lambda s: None)
 
 
-@pytest.mark.parametrize("central,mode", [(False, "map"), (True, "map"), (False, "vmap")])
-def test_batched_finite_differences_equal_sequential_runs(small_fit, central, mode):
-    """Either form of the batch (members in turn, the CPU's; vmapped, other platforms')."""
+@pytest.mark.parametrize("central", [False, True])
+def test_batched_finite_differences_equal_sequential_runs(small_fit, central):
     fit = small_fit
     z = fit.to_z(2 * np.array(list(TRUTH.values())))
-    kept = fit.batch_mode, fit._res_batch_fn
-    fit.batch_mode, fit._res_batch_fn = mode, jax.jit(fit._residuals_batch)  # traced in `mode`
-    try:
-        J, (r, _) = fit._jac_fd(z, central=central)
-    finally:
-        fit.batch_mode, fit._res_batch_fn = kept
+    J, (r, _) = fit._jac_fd(z, central=central)
     pts = jacobian.stencil(np.asarray(z), central=central)
     assert len(pts) == (2 if central else 1) * len(z) + 1
     seq = np.array([np.asarray(fit._res(zz)[0]) for zz in pts])
     r_seq, J_seq = jacobian.from_stencil(seq, central=central)
     assert np.abs(J_seq).max() > 1e-3          # the curves do respond to both parameters
     np.testing.assert_allclose(r, r_seq, rtol=1e-4, atol=1e-6)
-    # float32: a batch member and a single run differ by reduction order (~1e-7 of r: each is
-    # compiled apart, members in turn too), which a difference over one step (forward) divides
-    # by 0.05, over two (central) by 0.1 (measured: up to 0.43 % of max |J|)
-    np.testing.assert_allclose(J, J_seq, rtol=1e-3, atol=5e-3 * np.abs(J_seq).max())
+    # float32: a batch member and a single run differ by reduction order (~1e-7 of r), which
+    # a difference over one step (forward) divides by 0.05, over two (central) by 0.1
+    np.testing.assert_allclose(J, J_seq, rtol=1e-3, atol=3e-3 * np.abs(J_seq).max())
 
 
 def test_forward_and_central_differences_agree_on_a_smooth_rollout(small_fit):
