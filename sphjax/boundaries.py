@@ -38,15 +38,14 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity, row
     own = slice(n_fluid, None) if rows is None else jnp.minimum(rows, n - 1)
     fluid = jb < n_fluid
     jc = jnp.where(fluid, jb, 0)
-    if flat:  # the coordinates as columns, gathered by pairs.take
-        x, y = position[:, 0], position[:, 1]
-        own_x, own_y = (x[own], y[own]) if rows is None else (
-            pairs_mod.take(x, own, True), pairs_mod.take(y, own, True))
-        rx = own_x[:, None] - pairs_mod.take(x, jc, True)
-        ry = own_y[:, None] - pairs_mod.take(y, jc, True)
-    else:
-        rx = position[own, None, 0] - position[jc, 0]
-        ry = position[own, None, 1] - position[jc, 1]
+    def coord(i, k, column=False):  # position[i, k] ((B, 1) with column); flat: pairs.take
+        if flat and not isinstance(i, slice):
+            c = pairs_mod.take(position[:, k], i, True)
+            return c[:, None] if column else c
+        return position[i, None, k] if column else position[i, k]
+
+    rx = coord(own, 0, column=True) - coord(jc, 0)
+    ry = coord(own, 1, column=True) - coord(jc, 1)
     q = jnp.sqrt(rx * rx + ry * ry) / h
     w = jnp.where(fluid, kernels.w(q, h), 0.0)
     num = jnp.sum(w * (pairs_mod.take(p, jc, flat) - pairs_mod.take(rho, jc, flat) * gravity * ry),

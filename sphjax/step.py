@@ -96,15 +96,14 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
         rho = jnp.concatenate([rho_f, wall_rho])
         key = None if axis_name is None else jax.lax.pmax(jax.lax.stop_gradient(
             jnp.asarray(t, pos.dtype)), axis_name)
-        flat = flat_gathers
         # shared by every pass below
-        pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h, key=key, flat=flat)
+        pr = pairs_mod.build(pos, vel, idx, n_fluid=nf, h=h, key=key, flat=flat_gathers)
         p = eos.pressure(rho, rho0, params.c0)
         if scene.wall_pressure:
             wet = wet_rows is not None  # the boundary rows with fluid near, or all of them
             p_wall = boundaries.wall_pressure(pos, p, rho, wet_idx if wet else idx, n_fluid=nf,
                                               h=h, gravity=params.gravity, rows=wet_rows,
-                                              flat=flat)
+                                              flat=flat_gathers)
             p = jnp.concatenate([p[:nf], p_wall])
             rho = jnp.concatenate([rho_f, eos.density(p_wall, wall_rho, params.c0)])
         f = Fields(rho=rho, p=p, c=eos.sound_speed(rho, rho0, params.c0), mass=mass, mu=None,
@@ -146,7 +145,7 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
         if wall_rows is not None:
             with jax.named_scope("walls"):
                 pw = pairs_mod.build_wall(pos, vel, wall_idx, wall_rows, n_fluid=nf, h=h, key=key,
-                                          flat=flat)
+                                          flat=flat_gathers)
                 wall_acc, wall_drho = pairs_mod.reduce_slots(*wall_terms(pw))
             acc = tuple(a.at[wall_rows].add(b, mode="drop") for a, b in zip(acc, wall_acc))
             if wall_drho is not None:
