@@ -1,11 +1,14 @@
 """Cost of one value_and_grad of a calibration loss relative to one forward rollout, and memory.
 
-    python benchmarks/grad_cost.py [--dp 0.02] [--t-end 0.2] [--x64] [--fusions]
+    python benchmarks/grad_cost.py [--dp 0.02] [--t-end 0.2] [--x64] [--fusions] [--cpu-devices N]
 
 Lab case, loss = eq. 26 on sediment heights at x = 0.05, 0.14 m every 0.02 s, gradient with
 respect to (mu_B, tau_B): by reverse mode through the checkpointed rollout (jax.value_and_grad)
 and by forward mode (two tangents, what `Fit` uses for Adam with up to three parameters:
-calibrate/evaluate.py FORWARD_GRAD_MAX). The forward and reverse mode run on the case's neighbour
+calibrate/evaluate.py FORWARD_GRAD_MAX), its tangents spread over the devices as `sphjax
+calibrate` spreads them (calibrate/spread.py: a CPU device per core unless --cpu-devices says;
+with more than one, also `forward_mode_one_device`, the same tangents vmapped on one device, as
+before the spread). The forward and reverse mode run on the case's neighbour
 list, forward mode on the same list with its wall sub-lists (`ForwardModel.nbrs0_ad`), as in a fit.
 Memory: XLA's own accounting of the compiled programs
 (temporary buffers), per step. The calls alternate over the repeats (medians). Prints JSON and a
@@ -53,7 +56,14 @@ def main():
     ap.add_argument("--x64", action="store_true")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--fusions", action="store_true")
+    ap.add_argument("--cpu-devices", type=int, default=None,
+                    help="JAX CPU devices (default: one per core, as `sphjax calibrate`)")
     a = ap.parse_args()
+    from calibrate.spread import cpu_devices
+    if a.cpu_devices:
+        jax.config.update("jax_num_cpu_devices", a.cpu_devices)
+    else:
+        cpu_devices()
     if a.x64:
         jax.config.update("jax_enable_x64", True)
     from calibrate.fit import Fit
@@ -64,10 +74,14 @@ def main():
     cfg = case.load("lab_gate", over)
     obs = synthetic(cfg)
     fit = Fit(cfg, obs, ["sediment.mu_B", "sediment.tau_B"], bounds=[[0.05, 5.0], [5.0, 500.0]])
-    z = fit.to_z([0.3, 60.0])
+    z = np.asarray(fit.to_z([0.3, 60.0]))  # from the host: programs over several devices take it
     fns = dict(forward=jax.jit(lambda z: fit._cost_aux(z)[0]),
                reverse=jax.jit(fit._value_and_grad_reverse),
                forward_mode=jax.jit(fit._value_and_grad_forward))
+    if jax.local_device_count() > 1:
+        cost = lambda z: fit._cost_aux(z, tangent=True)[0]  # noqa: E731
+        fns["forward_mode_one_device"] = jax.jit(lambda z: jax.vmap(
+            lambda v: jax.jvp(cost, (z,), (v,)))(jnp.eye(z.shape[0], dtype=z.dtype)))
     if a.fusions:
         fns["one_tangent"] = jax.jit(lambda z: jax.jvp(
             lambda z: fit._cost_aux(z, tangent=True)[0], (z,), (jnp.ones_like(z),)))
@@ -82,18 +96,25 @@ def main():
     mem = {k: f.lower(z).compile().memory_analysis() for k, f in fns.items()}
     steps = fit.model.n_frames * fit.scene.steps_per_frame
     out = dict(n_fluid=fit.scene.n_fluid, steps=steps, precision=fit.scene.precision,
-               seconds=t, rounds=runs, compile_s=compile_s,
+               devices=f"{jax.local_device_count()} {jax.default_backend()}", seconds=t, rounds=runs, compile_s=compile_s,
                ratio_reverse=t["reverse"] / t["forward"],
                ratio_forward_mode=t["forward_mode"] / t["forward"],
+               ratio_forward_mode_one_device=t.get("forward_mode_one_device", np.nan) / t["forward"],
+               # medians of the per-round ratios (the calls alternate: a slow spell hits both)
+               round_ratios={k: float(np.median(np.array(v) / np.array(runs["forward"])))
+                             for k, v in runs.items() if k != "forward"},
                temp_MB={k: m.temp_size_in_bytes / 2**20 if m else None for k, m in mem.items()})
     if mem["reverse"]:
         out["reverse_temp_MB_per_step"] = out["temp_MB"]["reverse"] / steps
     print(json.dumps(out))
-    print("\n| particles | steps | forward (s) | value_and_grad, reverse (s) | ratio | forward mode (s) "
-          "| ratio | reverse memory (MB) | per step (MB) |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    print(f"| {out['n_fluid']} | {steps} | {t['forward']:.2f} | {t['reverse']:.2f} | "
-          f"{out['ratio_reverse']:.2f} | {t['forward_mode']:.2f} | {out['ratio_forward_mode']:.2f} | "
+    one = t.get("forward_mode_one_device", float("nan"))
+    print("\n| particles | steps | devices | forward (s) | value_and_grad, reverse (s) | ratio "
+          "| forward mode (s) | ratio | on one device (s) | ratio | reverse memory (MB) "
+          "| per step (MB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print(f"| {out['n_fluid']} | {steps} | {out['devices']} | {t['forward']:.2f} | "
+          f"{t['reverse']:.2f} | {out['ratio_reverse']:.2f} | {t['forward_mode']:.2f} | "
+          f"{out['ratio_forward_mode']:.2f} | {one:.2f} | {one / t['forward']:.2f} | "
           f"{out['temp_MB']['reverse'] or float('nan'):.0f} | "
           f"{out.get('reverse_temp_MB_per_step', float('nan')):.3f} |")
 

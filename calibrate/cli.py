@@ -118,6 +118,9 @@ def json_ready(x):
 
 
 def main(args) -> int:
+    from .spread import cpu_devices
+
+    cpu_devices()   # first, before anything starts JAX's backend: a device per core
     import jax
 
     from sphjax import case, probes
@@ -173,7 +176,8 @@ def main(args) -> int:
                   bounds=bounds, log=log)
         log(f"calibrating {', '.join(names)} of {cfg['name']} at {label} "
             f"({fit.scene.n_fluid} particles, dt {fit.scene.dt:.3g} s) on {len(level_obs)} "
-            f"observations, {args.method}, jacobian {args.jacobian}")
+            f"observations, {args.method}, jacobian {args.jacobian}, "
+            f"{jax.local_device_count()} {jax.default_backend()} device(s)")
         grid_s = 0.0
         if args.start == "global" and k == 0:
             start = fit.global_start(log=log)

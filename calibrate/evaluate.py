@@ -23,6 +23,7 @@ from sphjax.probes import make_probes
 
 from . import jacobian as jac_mod
 from .model import ForwardModel
+from .spread import over_devices
 
 GROW, GROW_ATTEMPTS = 1.25, 3  # neighbour capacity growth on an overflow, and how often
 # Adam's gradient by forward mode up to this many parameters, by reverse mode above: on the lab
@@ -30,6 +31,11 @@ GROW, GROW_ATTEMPTS = 1.25, 3  # neighbour capacity growth on an overflow, and h
 # (checkpointed), 4.1 by forward mode with two tangents (BENCHMARKS.md "Gradient cost"); a
 # tangent costs ~1.5 forward runs, so forward mode stays ahead up to three parameters.
 FORWARD_GRAD_MAX = 3
+
+
+def _on_one_device(a):
+    """a, a result of a program over several devices, moved to the first (Evaluations._call)."""
+    return jax.device_put(a, jax.local_devices()[0]) if isinstance(a, jax.Array) else a
 
 
 class FitError(RuntimeError):
@@ -110,7 +116,7 @@ class Evaluations:
         members in turn, `jax.lax.map`, measured the same on the CPU: BENCHMARKS "Batched
         runs".)"""
         one = lambda z: self._residuals(z, step=self.model.step_batched)  # noqa: E731
-        return jax.vmap(one, axis_name=AXIS)(zs)
+        return over_devices(jax.vmap(one, axis_name=AXIS))(zs)
 
     def _residuals_with_r(self, z):
         r, aux = self._residuals(z, tangent=True)
@@ -133,7 +139,7 @@ class Evaluations:
     def _compile(self):
         self._res_fn = jax.jit(self._residuals)
         self._res_batch_fn = jax.jit(self._residuals_batch)
-        self._jac_ad_fn = jax.jit(jax.jacfwd(self._residuals_with_r, has_aux=True))
+        self._jac_ad_fn = jax.jit(self._jacobian_forward)
         tangent = functools.partial(self._residuals, tangent=True)
         self._jvp_fn = jax.jit(lambda z, v: jax.jvp(tangent, (z,), (v,), has_aux=True))
         self._vg_fn = jax.jit(self._value_and_grad_forward if self._forward_grad
@@ -150,13 +156,27 @@ class Evaluations:
         return ("forward mode (jax.jvp, one tangent per parameter)" if self._forward_grad
                 else "reverse mode (jax.value_and_grad)")
 
-    def _value_and_grad_forward(self, z):
-        """((cost, aux), grad) as jax.value_and_grad gives it, by forward mode: one tangent per
-        parameter, vmapped through one rollout (no checkpoint, no per-step memory)."""
+    def _tangents(self, f, z):
+        """(f(z), (k, ...) its derivative along each of z's k axes, aux) by forward mode: one
+        tangent per parameter, vmapped through one rollout (no checkpoint, no per-step memory),
+        the tangents spread over the devices (calibrate/spread.py)."""
         basis = jnp.eye(z.shape[0], dtype=z.dtype)
-        cost = functools.partial(self._cost_aux, tangent=True)
-        cost, dcost, aux = jax.vmap(lambda v: jax.jvp(cost, (z,), (v,), has_aux=True))(basis)
-        return (cost[0], jax.tree.map(lambda a: a[0], aux)), dcost
+        along = lambda basis, z: jax.vmap(  # noqa: E731
+            lambda v: jax.jvp(f, (z,), (v,), has_aux=True))(basis)
+        y, dy, aux = over_devices(along)(basis, z)
+        first = lambda a: a[0]  # noqa: E731  (every tangent's primal is the same)
+        return first(y), dy, jax.tree.map(first, aux)
+
+    def _value_and_grad_forward(self, z):
+        """((cost, aux), grad) as jax.value_and_grad gives it, by forward mode (`_tangents`)."""
+        cost, dcost, aux = self._tangents(functools.partial(self._cost_aux, tangent=True), z)
+        return (cost, aux), dcost
+
+    def _jacobian_forward(self, z):
+        """(J, (r, (pred, aux))) as jax.jacfwd(_residuals_with_r, has_aux=True) gives it, the
+        tangents spread over the devices (`_tangents`)."""
+        _, dr, aux = self._tangents(self._residuals_with_r, z)
+        return dr.T, aux
 
     def _value_and_grad_reverse(self, z):
         """((cost, aux), grad) by jax.value_and_grad (reverse mode, checkpointed steps), on the
@@ -165,8 +185,12 @@ class Evaluations:
         return jax.value_and_grad(self._cost_aux, has_aux=True)(z)
 
     def _call(self, fn, aux_of, *args):
+        # in from the host, out on one device: a program spread over several devices
+        # (over_devices) refuses inputs committed to one, and its outputs, on all of them, would
+        # make the next single-device program compile again for all of them and run on each
+        args = tuple(np.asarray(a) for a in args)
         for attempt in range(GROW_ATTEMPTS + 1):
-            out = getattr(self, fn)(*args)
+            out = jax.tree.map(_on_one_device, getattr(self, fn)(*args))
             if not bool(np.any(np.asarray(aux_of(out)["overflow"]))):
                 return out
             if attempt == GROW_ATTEMPTS:
@@ -194,7 +218,7 @@ class Evaluations:
         return self._call("_res_batch_fn", lambda o: o[1][1], jnp.asarray(zs, self.lo.dtype))
 
     def _jac(self, z):
-        """(J, (r, (pred, aux))): the exact Jacobian by jax.jacfwd."""
+        """(J, (r, (pred, aux))): the exact Jacobian by forward mode (`_jacobian_forward`)."""
         return self._call("_jac_ad_fn", lambda o: o[1][1][1], z)
 
     def _vg(self, z):

@@ -1,0 +1,70 @@
+"""A fit's independent evaluations spread over the devices: the tangents of a forward-mode
+program (Adam's gradient, LM's exact Jacobian) and the members of a batched rollout (a
+finite-difference stencil, a global start's grid, a landscape row), a share of the rows on each
+device in one compiled program (`jax.shard_map`).
+
+On a CPU, XLA runs one rollout's small (550-particle) operations on ~1.4-1.8 of this machine's
+2 cores; two programs side by side fill both. `sphjax calibrate` therefore starts JAX with one
+CPU device per core (`cpu_devices`, before JAX's backend starts; at most MAX_CPU_DEVICES, and
+not when the user set the device count: XLA_FLAGS' --xla_force_host_platform_device_count or
+JAX_NUM_CPU_DEVICES). With one device (a notebook, the tests, one GPU) `over_devices` is the
+plain vmapped function, the same program as before. Measured (BENCHMARKS "Gradient cost",
+2026-12-20, eighteenth session): the lab case's forward-mode gradient (two tangents) 0.79 of the
+vmapped one, the finite-difference stencil's 3 runs (padded to 4) 0.87.
+"""
+from __future__ import annotations
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+MAX_CPU_DEVICES = 8
+ROWS = "rows"  # the mesh axis the rows are split over
+
+
+def cpu_devices() -> int | None:
+    """Make JAX's CPU backend one device per core this process may use (at most
+    MAX_CPU_DEVICES), unless the user chose a count. Call before JAX runs anything; returns the
+    count set, or None (left as it was: chosen by the user, or JAX already started)."""
+    if ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+            or "JAX_NUM_CPU_DEVICES" in os.environ):
+        return None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    n = max(1, min(cores or 1, MAX_CPU_DEVICES))
+    try:
+        jax.config.update("jax_num_cpu_devices", n)
+    except RuntimeError:  # the backend has started (an in-process caller): keep its devices
+        return None
+    return n
+
+
+def devices_for(rows: int) -> int:
+    """How many devices `over_devices` splits `rows` rows over: the default backend's local
+    devices, at most one per row; 1 in a multi-process run (the rows stay on this process)."""
+    if jax.process_count() > 1:
+        return 1
+    return max(1, min(len(jax.local_devices()), rows))
+
+
+def over_devices(fn):
+    """fn(rows, *shared) -> a pytree whose every leaf leads with the rows' axis (fn vmaps over
+    the rows itself) -> the same function with the rows split over `devices_for(len(rows))`
+    devices, padded to a multiple of them with copies of the first row (dropped again)."""
+    def run(rows, *shared):
+        k = rows.shape[0]
+        n = devices_for(k)
+        if n == 1:
+            return fn(rows, *shared)
+        pad = -k % n
+        if pad:
+            rows = jnp.concatenate([rows, jnp.repeat(rows[:1], pad, axis=0)])
+        mesh = Mesh(np.array(jax.local_devices()[:n]), (ROWS,))
+        specs = (PartitionSpec(ROWS),) + (PartitionSpec(),) * len(shared)
+        out = jax.shard_map(fn, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(ROWS),
+                            check_vma=False)(rows, *shared)
+        return jax.tree.map(lambda a: a[:k], out)
+
+    return run
