@@ -28,8 +28,9 @@ from .spread import over_devices
 GROW, GROW_ATTEMPTS = 1.25, 3  # neighbour capacity growth on an overflow, and how often
 # Adam's gradient by forward mode up to this many parameters, by reverse mode above: on the lab
 # case (dp 0.02, 0.2 s, 2-core CPU) value_and_grad cost 6.5 forward runs by reverse mode
-# (checkpointed), 4.1 by forward mode with two tangents (BENCHMARKS.md "Gradient cost"); a
-# tangent costs ~1.5 forward runs, so forward mode stays ahead up to three parameters.
+# (checkpointed), 4.1 by forward mode with two tangents (BENCHMARKS.md "Gradient cost"; 11 and
+# 3.5 since, the tangents spread over two CPU devices); a tangent costs ~1.5 forward runs, so
+# forward mode stays ahead up to three parameters.
 FORWARD_GRAD_MAX = 3
 
 

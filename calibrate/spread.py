@@ -3,14 +3,15 @@ program (Adam's gradient, LM's exact Jacobian) and the members of a batched roll
 finite-difference stencil, a global start's grid, a landscape row), a share of the rows on each
 device in one compiled program (`jax.shard_map`).
 
-On a CPU, XLA runs one rollout's small (550-particle) operations on ~1.4-1.8 of this machine's
-2 cores; two programs side by side fill both. `sphjax calibrate` therefore starts JAX with one
-CPU device per core (`cpu_devices`, before JAX's backend starts; at most MAX_CPU_DEVICES, and
-not when the user set the device count: XLA_FLAGS' --xla_force_host_platform_device_count or
-JAX_NUM_CPU_DEVICES). With one device (a notebook, the tests, one GPU) `over_devices` is the
-plain vmapped function, the same program as before. Measured (BENCHMARKS "Gradient cost",
-2026-12-20, eighteenth session): the lab case's forward-mode gradient (two tangents) 0.79 of the
-vmapped one, the finite-difference stencil's 3 runs (padded to 4) 0.87.
+On a CPU, one rollout of a calibration's few hundred particles runs only 1.4-1.8x faster on
+this machine's 2 cores than on one; two programs side by side fill both. `sphjax calibrate`
+therefore starts JAX with one CPU device per core (`cpu_devices`, before JAX's backend starts;
+at most MAX_CPU_DEVICES, and not when the user set the count: XLA_FLAGS'
+--xla_force_host_platform_device_count or JAX_NUM_CPU_DEVICES). With one device (a notebook,
+the tests, one GPU) `over_devices` is the plain vmapped function, the same program as before.
+Measured (BENCHMARKS "Gradient cost", eighteenth session; `benchmarks/spread.py`): the lab
+case's forward-mode gradient (two tangents) 0.73 of the vmapped one, its finite-difference
+stencil (3 runs, padded to 4) 0.70; the Birnbaum case's stencil (4 runs) 0.64.
 """
 from __future__ import annotations
 

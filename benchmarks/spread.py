@@ -1,0 +1,87 @@
+"""A fit's evaluations spread over the devices (calibrate/spread.py) against the same on one
+device, in one process, the calls alternated (medians of the per-round ratios).
+
+    python benchmarks/spread.py [--case lab|birnbaum] [--rounds 5] [--cpu-devices N]
+
+lab: lab_gate at dp 0.02 to t = 0.2 s, (mu_B, tau_B), synthetic sediment heights (as
+grad_cost.py); birnbaum: the Birnbaum case at dp 0.0084 to t = 0.5 s, the HBP law's (K, n,
+tau_B), its dataset. Times one forward run, the forward-mode gradient (one tangent per
+parameter: Adam's, and LM's exact Jacobian is the same program) and the finite-difference
+stencil's batch (k + 1 runs), each spread and on one device. Prints JSON and a Markdown table;
+asserts nothing. Default devices: one CPU device per core, as `sphjax calibrate` makes them.
+"""
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _common import alternated
+
+SETUPS = dict(
+    lab=dict(case="lab_gate", sets=["dp=0.02", "t_end=0.2"],
+             names=["sediment.mu_B", "sediment.tau_B"], at=[0.3, 60.0]),
+    birnbaum=dict(case="birnbaum", sets=["dp=0.0084", "t_end=0.5"],
+                  names=["sediment.K", "sediment.n", "sediment.tau_B"], at=None))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--case", choices=sorted(SETUPS), default="lab")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--cpu-devices", type=int, default=None)
+    a = ap.parse_args()
+    from calibrate.spread import cpu_devices
+    if a.cpu_devices:
+        jax.config.update("jax_num_cpu_devices", a.cpu_devices)
+    else:
+        cpu_devices()
+    from calibrate import jacobian, observations
+    from calibrate.fit import Fit
+    from calibrate.twin import synthetic
+    from sphjax import case
+    from sphjax.ensemble import AXIS
+
+    s = SETUPS[a.case]
+    cfg = case.load(s["case"], s["sets"])
+    obs = (synthetic(cfg) if a.case == "lab"
+           else observations.from_dataset(s["case"], t_end=cfg["t_end"]))
+    fit = Fit(cfg, obs, s["names"], log=lambda m: None)
+    z = np.asarray(fit.to_z(s["at"] if s["at"] else [cfg[n] for n in s["names"]]))
+    zs = jacobian.stencil(z)
+    cost = lambda z: fit._cost_aux(z, tangent=True)[0]  # noqa: E731
+    basis = jnp.eye(len(z), dtype=z.dtype)
+    one = lambda z: fit._residuals(z, step=fit.model.step_batched)  # noqa: E731
+    fns = dict(
+        forward=(jax.jit(lambda z: fit._cost_aux(z)[0]), z),
+        gradient_spread=(fit._vg_fn, z),
+        gradient_one_device=(jax.jit(lambda z: jax.vmap(
+            lambda v: jax.jvp(cost, (z,), (v,)))(basis)), z),
+        batch_spread=(fit._res_batch_fn, zs),
+        batch_one_device=(jax.jit(jax.vmap(one, axis_name=AXIS)), zs))
+    calls = {k: (lambda f=f, x=x: f(x)) for k, (f, x) in fns.items()}
+    alternated(calls, 1)  # compiles
+    runs = alternated(calls, a.rounds)
+    fwd = np.array(runs["forward"])
+    ratio = {k: float(np.median(np.array(v) / fwd)) for k, v in runs.items()}
+    out = dict(case=a.case, n_fluid=fit.scene.n_fluid, params=s["names"],
+               devices=f"{jax.local_device_count()} {jax.default_backend()}",
+               batch_members=len(zs), seconds={k: float(np.median(v)) for k, v in runs.items()},
+               ratio_to_forward=ratio,
+               spread_over_one_device=dict(
+                   gradient=float(np.median(np.array(runs["gradient_spread"])
+                                            / runs["gradient_one_device"])),
+                   batch=float(np.median(np.array(runs["batch_spread"])
+                                         / runs["batch_one_device"]))))
+    print(json.dumps(out))
+    print(f"\n| {a.case} ({out['n_fluid']} particles, {len(z)} parameters), {out['devices']} "
+          f"device(s) | seconds | forward runs | spread / one device |")
+    print("|---|---|---|---|")
+    for k in fns:
+        sp = out["spread_over_one_device"].get(k.split("_")[0]) if k.endswith("spread") else None
+        print(f"| {k} | {out['seconds'][k]:.2f} | {ratio[k]:.2f} | "
+              f"{'' if sp is None else f'{sp:.3f}'} |")
+
+
+if __name__ == "__main__":
+    main()
