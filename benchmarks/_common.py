@@ -32,6 +32,17 @@ def alternated(calls, rounds: int):
     return times
 
 
+def gradient_on_one_device(fit):
+    """The fit's forward-mode gradient (cost and its derivative along each parameter) as one
+    vmapped program on one device: `Fit._vg_fn` before its tangents were spread over the devices
+    (calibrate/spread.py), to time the spread against."""
+    import jax.numpy as jnp
+
+    cost = lambda z: fit._cost_aux(z, tangent=True)[0]  # noqa: E731
+    return jax.jit(lambda z: jax.vmap(lambda v: jax.jvp(cost, (z,), (v,)))(
+        jnp.eye(z.shape[0], dtype=z.dtype)))
+
+
 def compiled_chunk(scene, particles, params, steps: int):
     """(call, nbrs): `steps` steps of the scene from its initial state (a one-evaluation scheme's
     first rates taken before, outside the timing) as one compiled lax.scan, compiled here;

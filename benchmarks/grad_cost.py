@@ -24,7 +24,7 @@ import re
 import jax
 import jax.numpy as jnp
 import numpy as np
-from _common import alternated
+from _common import alternated, gradient_on_one_device
 
 
 def loop_fusions(hlo: str):
@@ -60,10 +60,7 @@ def main():
                     help="JAX CPU devices (default: one per core, as `sphjax calibrate`)")
     a = ap.parse_args()
     from calibrate.spread import cpu_devices
-    if a.cpu_devices:
-        jax.config.update("jax_num_cpu_devices", a.cpu_devices)
-    else:
-        cpu_devices()
+    cpu_devices(a.cpu_devices)
     if a.x64:
         jax.config.update("jax_enable_x64", True)
     from calibrate.fit import Fit
@@ -79,9 +76,7 @@ def main():
                reverse=jax.jit(fit._value_and_grad_reverse),
                forward_mode=jax.jit(fit._value_and_grad_forward))
     if jax.local_device_count() > 1:
-        cost = lambda z: fit._cost_aux(z, tangent=True)[0]  # noqa: E731
-        fns["forward_mode_one_device"] = jax.jit(lambda z: jax.vmap(
-            lambda v: jax.jvp(cost, (z,), (v,)))(jnp.eye(z.shape[0], dtype=z.dtype)))
+        fns["forward_mode_one_device"] = gradient_on_one_device(fit)
     if a.fusions:
         fns["one_tangent"] = jax.jit(lambda z: jax.jvp(
             lambda z: fit._cost_aux(z, tangent=True)[0], (z,), (jnp.ones_like(z),)))
@@ -96,7 +91,8 @@ def main():
     mem = {k: f.lower(z).compile().memory_analysis() for k, f in fns.items()}
     steps = fit.model.n_frames * fit.scene.steps_per_frame
     out = dict(n_fluid=fit.scene.n_fluid, steps=steps, precision=fit.scene.precision,
-               devices=f"{jax.local_device_count()} {jax.default_backend()}", seconds=t, rounds=runs, compile_s=compile_s,
+               devices=f"{jax.local_device_count()} {jax.default_backend()}", seconds=t,
+               rounds=runs, compile_s=compile_s,
                ratio_reverse=t["reverse"] / t["forward"],
                ratio_forward_mode=t["forward_mode"] / t["forward"],
                ratio_forward_mode_one_device=t.get("forward_mode_one_device", np.nan) / t["forward"],

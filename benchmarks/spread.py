@@ -14,9 +14,8 @@ import argparse
 import json
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-from _common import alternated
+from _common import alternated, gradient_on_one_device
 
 SETUPS = dict(
     lab=dict(case="lab_gate", sets=["dp=0.02", "t_end=0.2"],
@@ -32,10 +31,7 @@ def main():
     ap.add_argument("--cpu-devices", type=int, default=None)
     a = ap.parse_args()
     from calibrate.spread import cpu_devices
-    if a.cpu_devices:
-        jax.config.update("jax_num_cpu_devices", a.cpu_devices)
-    else:
-        cpu_devices()
+    cpu_devices(a.cpu_devices)
     from calibrate import jacobian, observations
     from calibrate.fit import Fit
     from calibrate.twin import synthetic
@@ -49,14 +45,11 @@ def main():
     fit = Fit(cfg, obs, s["names"], log=lambda m: None)
     z = np.asarray(fit.to_z(s["at"] if s["at"] else [cfg[n] for n in s["names"]]))
     zs = jacobian.stencil(z)
-    cost = lambda z: fit._cost_aux(z, tangent=True)[0]  # noqa: E731
-    basis = jnp.eye(len(z), dtype=z.dtype)
     one = lambda z: fit._residuals(z, step=fit.model.step_batched)  # noqa: E731
     fns = dict(
         forward=(jax.jit(lambda z: fit._cost_aux(z)[0]), z),
         gradient_spread=(fit._vg_fn, z),
-        gradient_one_device=(jax.jit(lambda z: jax.vmap(
-            lambda v: jax.jvp(cost, (z,), (v,)))(basis)), z),
+        gradient_one_device=(gradient_on_one_device(fit), z),
         batch_spread=(fit._res_batch_fn, zs),
         batch_one_device=(jax.jit(jax.vmap(one, axis_name=AXIS)), zs))
     calls = {k: (lambda f=f, x=x: f(x)) for k, (f, x) in fns.items()}

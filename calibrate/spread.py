@@ -26,20 +26,22 @@ MAX_CPU_DEVICES = 8
 ROWS = "rows"  # the mesh axis the rows are split over
 
 
-def cpu_devices() -> int | None:
-    """Make JAX's CPU backend one device per core this process may use (at most
-    MAX_CPU_DEVICES), unless the user chose a count. Call before JAX runs anything; returns the
-    count set, or None (left as it was: chosen by the user, or JAX already started)."""
-    if ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
-            or "JAX_NUM_CPU_DEVICES" in os.environ):
-        return None
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    n = max(1, min(cores or 1, MAX_CPU_DEVICES))
+def cpu_devices(count: int | None = None) -> int | None:
+    """Make JAX's CPU backend `count` devices (default: one per core this process may use, at
+    most MAX_CPU_DEVICES, unless the user chose a count). Call before JAX runs anything; returns
+    the count set, or None (left as it was: chosen by the user, or JAX already started)."""
+    if count is None:
+        if ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+                or "JAX_NUM_CPU_DEVICES" in os.environ):
+            return None
+        cores = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                 else os.cpu_count())
+        count = max(1, min(cores or 1, MAX_CPU_DEVICES))
     try:
-        jax.config.update("jax_num_cpu_devices", n)
+        jax.config.update("jax_num_cpu_devices", count)
     except RuntimeError:  # the backend has started (an in-process caller): keep its devices
         return None
-    return n
+    return count
 
 
 def devices_for(rows: int) -> int:
