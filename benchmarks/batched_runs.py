@@ -4,7 +4,7 @@
 
 A fit's finite-difference batch (3 members: the LM stencil in (mu_B, tau_B)) and a batch of 8
 (a global-start batch), `Fit._res_batch_fn`, and an ensemble chunk of 4 gate speeds (one
-compiled chunk of `simulate_ensemble`: `jax.vmap(..., axis_name=AXIS)` of `rollout.scan_steps`),
+compiled chunk of `simulate_ensemble`: `jax.vmap(..., axis_name=MEMBERS)` of `rollout.scan_steps`),
 each against one run of the same program's length, the calls alternated (medians of the
 per-round ratios). Prints JSON and a Markdown table; asserts nothing.
 """
@@ -31,15 +31,15 @@ def ensemble_chunk(dp, t_end, members):
     state0 = rollout.initial_state(scene, particles).replace(active=None)
     nb0 = neighbor_search(scene).allocate(state0.position)
     stack = lambda t: jax.tree.map(lambda x: jnp.stack([x] * members), t)  # noqa: E731
-    step = make_step(scene, particles, axis_name=ensemble.AXIS)
-    prime = jax.jit(jax.vmap(functools.partial(step.prime, fresh=True), axis_name=ensemble.AXIS))
+    step = make_step(scene, particles, axis_name=ensemble.MEMBERS)
+    prime = jax.jit(jax.vmap(functools.partial(step.prime, fresh=True), axis_name=ensemble.MEMBERS))
     nbrs = stack(nb0)
     states = prime(stack(state0), params, nbrs)
 
     @jax.jit
     def chunk(states, ps, nbrs):
         one = lambda s, p, nb: rollout.scan_steps(step, s, p, nb, scene.steps_per_frame)[0]  # noqa: E731
-        return jax.vmap(one, axis_name=ensemble.AXIS)(states, ps, nbrs)
+        return jax.vmap(one, axis_name=ensemble.MEMBERS)(states, ps, nbrs)
 
     single = make_step(scene, particles)
     p0 = jax.tree.map(lambda a: a[0], params)

@@ -59,7 +59,7 @@ def main():
     ap.add_argument("--cpu-devices", type=int, default=None,
                     help="JAX CPU devices (default: one per core, as `sphjax calibrate`)")
     a = ap.parse_args()
-    from calibrate.spread import cpu_devices
+    from sphjax.distributed import cpu_devices
     cpu_devices(a.cpu_devices)
     if a.x64:
         jax.config.update("jax_enable_x64", True)

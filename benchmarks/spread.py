@@ -1,13 +1,15 @@
 """A fit's evaluations spread over the devices (calibrate/spread.py) against the same on one
 device, in one process, the calls alternated (medians of the per-round ratios).
 
-    python benchmarks/spread.py [--case lab|birnbaum] [--rounds 5] [--cpu-devices N]
+    python benchmarks/spread.py [--case lab|birnbaum|ensemble] [--rounds 5] [--cpu-devices N]
 
 lab: lab_gate at dp 0.02 to t = 0.2 s, (mu_B, tau_B), synthetic sediment heights (as
 grad_cost.py); birnbaum: the Birnbaum case at dp 0.0084 to t = 0.5 s, the HBP law's (K, n,
 tau_B), its dataset. Times one forward run, the forward-mode gradient (one tangent per
 parameter: Adam's, and LM's exact Jacobian is the same program) and the finite-difference
-stencil's batch (k + 1 runs), each spread and on one device. Prints JSON and a Markdown table;
+stencil's batch (k + 1 runs), each spread and on one device; ensemble: `simulate_ensemble` of 8
+lab-case gate speeds (0.3-1.5 m/s) at dp 0.02 to t = 0.3 s over every device against a mesh of
+one (its loop time, compile excluded). Prints JSON and a Markdown table;
 asserts nothing. Default devices: one CPU device per core, as `sphjax calibrate` makes them.
 """
 import argparse
@@ -24,19 +26,44 @@ SETUPS = dict(
                   names=["sediment.K", "sediment.n", "sediment.tau_B"], at=None))
 
 
+def ensemble_over_devices(rounds):
+    from sphjax import ensemble
+
+    cfgs, _, _ = ensemble.members("lab_gate", ["dp=0.02", "t_end=0.3"], [ensemble.parse_vary(
+        "gate.speed=0.3,0.45,0.6,0.75,0.9,1.05,1.2,1.5")])
+    scene, particles, params = ensemble.batch(cfgs)
+    meshes = dict(spread=ensemble.ensemble_mesh(),
+                  one_device=jax.sharding.Mesh(np.array(jax.devices()[:1]), (ensemble.AXIS,)))
+    loop = {k: [] for k in meshes}
+    for _ in range(rounds):
+        for k, mesh in meshes.items():
+            loop[k].append(ensemble.simulate_ensemble(scene, particles, params, progress=False,
+                                                      mesh=mesh)["wall_s"])
+    ratio = float(np.median(np.array(loop["spread"]) / loop["one_device"]))
+    print(json.dumps(dict(case="ensemble", members=len(cfgs), n_fluid=scene.n_fluid,
+                          devices=f"{jax.local_device_count()} {jax.default_backend()}",
+                          loop_s=loop, spread_over_one_device=ratio)))
+    print(f"\n| ensemble, 8 members ({scene.n_fluid} particles), {jax.local_device_count()} "
+          f"device(s) | loop (s) | spread / one device |\n|---|---|---|")
+    for k, v in loop.items():
+        print(f"| {k} | {np.median(v):.2f} | {ratio if k == 'spread' else 1.0:.3f} |")
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--case", choices=sorted(SETUPS), default="lab")
+    ap.add_argument("--case", choices=sorted(SETUPS) + ["ensemble"], default="lab")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--cpu-devices", type=int, default=None)
     a = ap.parse_args()
-    from calibrate.spread import cpu_devices
+    from sphjax.distributed import cpu_devices
     cpu_devices(a.cpu_devices)
+    if a.case == "ensemble":
+        return ensemble_over_devices(a.rounds)
     from calibrate import jacobian, observations
     from calibrate.fit import Fit
     from calibrate.twin import synthetic
     from sphjax import case
-    from sphjax.ensemble import AXIS
+    from sphjax.ensemble import MEMBERS
 
     s = SETUPS[a.case]
     cfg = case.load(s["case"], s["sets"])
@@ -51,7 +78,7 @@ def main():
         gradient_spread=(fit._vg_fn, z),
         gradient_one_device=(gradient_on_one_device(fit), z),
         batch_spread=(fit._res_batch_fn, zs),
-        batch_one_device=(jax.jit(jax.vmap(one, axis_name=AXIS)), zs))
+        batch_one_device=(jax.jit(jax.vmap(one, axis_name=MEMBERS)), zs))
     calls = {k: (lambda f=f, x=x: f(x)) for k, (f, x) in fns.items()}
     alternated(calls, 1)  # compiles
     runs = alternated(calls, a.rounds)

@@ -118,7 +118,7 @@ def json_ready(x):
 
 
 def main(args) -> int:
-    from .spread import cpu_devices
+    from sphjax.distributed import cpu_devices
 
     cpu_devices()   # first, before anything starts JAX's backend: a device per core
     import jax

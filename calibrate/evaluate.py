@@ -18,7 +18,7 @@ import numpy as np
 
 from sphjax import case, neighbors
 from sphjax.case import CaseError
-from sphjax.ensemble import AXIS, PARAM_KEYS
+from sphjax.ensemble import MEMBERS, PARAM_KEYS
 from sphjax.probes import make_probes
 
 from . import jacobian as jac_mod
@@ -117,7 +117,7 @@ class Evaluations:
         members in turn, `jax.lax.map`, measured the same on the CPU: BENCHMARKS "Batched
         runs".)"""
         one = lambda z: self._residuals(z, step=self.model.step_batched)  # noqa: E731
-        return over_devices(jax.vmap(one, axis_name=AXIS))(zs)
+        return over_devices(jax.vmap(one, axis_name=MEMBERS))(zs)
 
     def _residuals_with_r(self, z):
         r, aux = self._residuals(z, tangent=True)

@@ -9,7 +9,7 @@ The neighbour list is allocated outside the differentiated function with the cas
 every evaluation returns its overflow flag, and the fit driver grows the list and redoes the
 evaluation (calibrate/evaluate.py). (A fixed 2x headroom once cost every evaluation 2.6x: the pair
 terms stream every slot.) `step_batched` is the step for a batch of Params in one vmapped
-rollout (axis sphjax.ensemble.AXIS), whose members rebuild their neighbour lists together.
+rollout (axis sphjax.ensemble.MEMBERS), whose members rebuild their neighbour lists together.
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ import numpy as np
 
 from sphjax import Phase, observe, probes as probes_mod, rollout
 from sphjax.case import CaseError
-from sphjax.ensemble import AXIS
+from sphjax.ensemble import MEMBERS
 from sphjax.step import make_step, neighbor_search
 
 from .observations import NEEDS_X, PROBE
@@ -52,7 +52,7 @@ class ForwardModel:
         nf = scene.n_fluid
         dtype = jnp.dtype(scene.precision)
         self.step = make_step(scene, particles)
-        self.step_batched = make_step(scene, particles, axis_name=AXIS)
+        self.step_batched = make_step(scene, particles, axis_name=MEMBERS)
         # No exclusion in fits: a particle that would be excluded flags the evaluation (the
         # first_bad_step of the report), as an instability does.
         self.state0 = rollout.initial_state(scene, particles).replace(active=None)

@@ -5,9 +5,9 @@ device in one compiled program (`jax.shard_map`).
 
 On a CPU, one rollout of a calibration's few hundred particles runs only 1.4-1.8x faster on
 this machine's 2 cores than on one; two programs side by side fill both. `sphjax calibrate`
-therefore starts JAX with one CPU device per core (`cpu_devices`, before JAX's backend starts;
-at most MAX_CPU_DEVICES, and not when the user set the count: XLA_FLAGS'
---xla_force_host_platform_device_count or JAX_NUM_CPU_DEVICES). With one device (a notebook,
+therefore starts JAX with one CPU device per core (`sphjax.distributed.cpu_devices`, before
+JAX's backend starts; not when the user set the count: XLA_FLAGS'
+--xla_force_host_platform_device_count or JAX_NUM_CPU_DEVICES), as `sphjax ensemble` does. With one device (a notebook,
 the tests, one GPU) `over_devices` is the plain vmapped function, the same program as before.
 Measured (BENCHMARKS "Gradient cost", eighteenth session; `benchmarks/spread.py`): the lab
 case's forward-mode gradient (two tangents) 0.73 of the vmapped one, its finite-difference
@@ -15,33 +15,12 @@ stencil (3 runs, padded to 4) 0.70; the Birnbaum case's stencil (4 runs) 0.64.
 """
 from __future__ import annotations
 
-import os
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-MAX_CPU_DEVICES = 8
 ROWS = "rows"  # the mesh axis the rows are split over
-
-
-def cpu_devices(count: int | None = None) -> int | None:
-    """Make JAX's CPU backend `count` devices (default: one per core this process may use, at
-    most MAX_CPU_DEVICES, unless the user chose a count). Call before JAX runs anything; returns
-    the count set, or None (left as it was: chosen by the user, or JAX already started)."""
-    if count is None:
-        if ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
-                or "JAX_NUM_CPU_DEVICES" in os.environ):
-            return None
-        cores = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                 else os.cpu_count())
-        count = max(1, min(cores or 1, MAX_CPU_DEVICES))
-    try:
-        jax.config.update("jax_num_cpu_devices", count)
-    except RuntimeError:  # the backend has started (an in-process caller): keep its devices
-        return None
-    return count
 
 
 def devices_for(rows: int) -> int:

@@ -113,6 +113,8 @@ def _ensemble(args) -> int:
 
     # before anything computes; several processes: the same command in each (README)
     distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    if args.coordinator is None:
+        distributed.cpu_devices()  # one process: a CPU device per core, a share of members each
     from . import case, ensemble
 
     varies = [ensemble.parse_vary(v) for v in args.vary]

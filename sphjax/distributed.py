@@ -1,11 +1,18 @@
-"""Several processes (hosts) in one JAX program: `initialize` validates the three command-line
-values and calls `jax.distributed.initialize`. Imports nothing that computes (which would start
-the backend), so that it can run first."""
+"""The devices of a JAX program, chosen before anything computes: several processes (hosts),
+`initialize` (it validates the three command-line values and calls `jax.distributed.initialize`),
+and one CPU device per core in one process, `cpu_devices` (`sphjax ensemble`, `sphjax
+calibrate`: each device runs its share of a batch, and XLA keeps only ~1.5 of 2 cores busy with
+one small rollout). Imports nothing that computes (which would start the backend), so that it
+can run first."""
 from __future__ import annotations
+
+import os
 
 import jax
 
 from .case import CaseError
+
+MAX_CPU_DEVICES = 8
 
 
 def initialize(coordinator: str | None, num_processes: int | None,
@@ -33,3 +40,21 @@ def initialize(coordinator: str | None, num_processes: int | None,
                         f"(--num-processes {num_processes})")
     jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
                                process_id=process_id)
+
+
+def cpu_devices(count: int | None = None) -> int | None:
+    """Make JAX's CPU backend `count` devices (default: one per core this process may use, at
+    most MAX_CPU_DEVICES, unless the user chose a count). Call before JAX runs anything; returns
+    the count set, or None (left as it was: chosen by the user, or JAX already started)."""
+    if count is None:
+        if ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+                or "JAX_NUM_CPU_DEVICES" in os.environ):
+            return None
+        cores = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                 else os.cpu_count())
+        count = max(1, min(cores or 1, MAX_CPU_DEVICES))
+    try:
+        jax.config.update("jax_num_cpu_devices", count)
+    except RuntimeError:  # the backend has started (an in-process caller): keep its devices
+        return None
+    return count

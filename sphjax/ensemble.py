@@ -34,7 +34,8 @@ PARAM_KEYS = {"alpha": "alpha", "beta": "beta", "eps_xsph": "eps_xsph", "water.m
               "sediment.n": "hb_n", "sediment.m_reg": "hb_m", "gate.speed": "gate_speed", "physics.delta": "delta",
               "c0": "c0"}
 
-AXIS = "ensemble"  # the mesh axis and the vmap axis of the members
+AXIS = "ensemble"  # the mesh axis the members are laid out over
+MEMBERS = "members"  # the vmap axis of the members on one device (inside the mesh's shard_map)
 
 
 def parse_vary(spec: str) -> tuple[str, list[float]]:
@@ -126,10 +127,14 @@ def _rows(tree, n):
 
 def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
                       stream=sys.stderr, mesh=None):
-    """Run every member of a batched `params` (leading axis B) in one vmapped rollout.
+    """Run every member of a batched `params` (leading axis B) in one rollout.
 
     The members are laid out over `mesh` (default: every device of every process), padded to a
-    multiple of its size. on_frame(k, states) gets the batched State of frame k as numpy arrays
+    multiple of its size; each device runs its own as one vmapped rollout (a `jax.shard_map`:
+    nothing but the host's per-chunk gather crosses the devices; the members of a device
+    rebuild their lists together). On this 2-core CPU, 8 lab-case members on two CPU devices
+    (`sphjax ensemble` makes one per core, sphjax.distributed.cpu_devices) took 0.82 of one
+    device's time (BENCHMARKS "Ensemble vs sequential runs"). on_frame(k, states) gets the batched State of frame k as numpy arrays
     (B members, gathered from every process): pass it on every process or on none, and let
     one process (jax.process_index() == 0) write files. One neighbour capacity serves the
     batch; an overflow in any member reallocates for all and redoes the chunk. Returns a
@@ -140,21 +145,22 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     n_b = int(jax.tree.leaves(params)[0].shape[0])
     mesh = mesh or ensemble_mesh()
     n_pad = -(-n_b // mesh.devices.size) * mesh.devices.size
-    # flat gathers on one device (pairs.take): across shards the flat index would cross them
-    step = make_step(scene, particles, axis_name=AXIS, flat_gathers=mesh.devices.size == 1)
+    # each device runs its members as one vmapped rollout (a shard_map: nothing crosses the
+    # devices), whose gathers take one flat index (pairs.take)
+    step = make_step(scene, particles, axis_name=MEMBERS)
     search = neighbor_search(scene)
     rank0 = jax.process_index() == 0
+    per_device = lambda f: jax.jit(jax.shard_map(  # noqa: E731
+        jax.vmap(f, axis_name=MEMBERS), mesh=mesh, in_specs=PartitionSpec(AXIS),
+        out_specs=PartitionSpec(AXIS), check_vma=False))
 
-    @jax.jit
-    def chunk(states, ps, nbrs):
-        def one(s, p, nb):
-            (s, nb, rep), _ = scan_steps(step, s, p, nb, scene.steps_per_frame)
-            return s, nb, rep
-        states, nbrs, rep = jax.vmap(one, axis_name=AXIS)(states, ps, nbrs)
+    def one(s, p, nb):
+        (s, nb, rep), _ = scan_steps(step, s, p, nb, scene.steps_per_frame)
         # the few numbers the host needs per member, gathered in one collective per chunk
-        rep.update(overflow=nbrs.did_buffer_overflow,
-                   occupancy=jnp.sum(nbrs.idx < scene.n_total, axis=(1, 2)))
-        return states, nbrs, rep
+        rep.update(overflow=nb.did_buffer_overflow, occupancy=jnp.sum(nb.idx < scene.n_total))
+        return s, nb, rep
+
+    chunk = per_device(one)
 
     # Members do not exclude stray particles: a bad particle in any member stops the batch
     # (single runs exclude, rollout.simulate).
@@ -163,7 +169,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     params = shard(_pad(params, n_pad), mesh)
     nbrs = shard(_stack(search.allocate(state0.position), n_pad), mesh)
     # one-evaluation schemes: each member's rates at t = 0, with the list allocated at its start
-    prime = jax.jit(jax.vmap(functools.partial(step.prime, fresh=True), axis_name=AXIS))
+    prime = per_device(functools.partial(step.prime, fresh=True))
     states0, states = states, prime(states, params, nbrs)
     if on_frame:
         on_frame(0, _rows(to_host(states), n_b))

@@ -80,8 +80,9 @@ def take(a, idx, flat: bool = False):
     case's fit batch at dp 0.02: one member under vmap cost 1.74x its own run, 1.15-1.44x with
     these gathers), so the batch gathers instead through one flat index into its (B N,)
     values, idx + member N. Forward evaluation
-    only (no reverse mode: JAX's custom_vmap has no transpose); on a mesh of several devices
-    the flat index would cross the members' shards, so sharded batches keep the pairs."""
+    only (no reverse mode: JAX's custom_vmap has no transpose). A batch over several devices
+    runs each device's members under their own vmap (a shard_map: sphjax.ensemble,
+    calibrate/spread.py), so the flat index stays within one device's values."""
     return _take_flat(a, idx) if flat else a[idx]
 
 

@@ -165,14 +165,14 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
     return rates
 
 
-def make_step(scene, particles, *, axis_name=None, flat_gathers=None):
+def make_step(scene, particles, *, axis_name=None):
     """Pure step: (State, Params, NeighborList) -> (State, NeighborList, diag).
 
     axis_name: set when the step runs under `jax.vmap(..., axis_name=axis_name)` (ensembles):
     the neighbour lists of the batch are then rebuilt together (NeighborSearch.update), and the
-    rates keep their stored values under vmap (make_rates). flat_gathers (default: with
-    axis_name): the batch's gathers by one flat index (pairs.take), for a batch on one device;
-    forward evaluation only (a batch differentiated in reverse mode passes False).
+    rates keep their stored values under vmap and gather by one flat index (make_rates,
+    pairs.take): forward evaluation only, each device's members of a batch under its own vmap
+    (sphjax.ensemble and calibrate/spread.py run a batch over several devices in a shard_map).
 
     The scene's `integrator` picks the scheme (integrate.py): "predictor_corrector" (the
     paper's, two rate evaluations) or "verlet" (one; the state carries the last rates, see
@@ -187,8 +187,8 @@ def make_step(scene, particles, *, axis_name=None, flat_gathers=None):
     """
     nf, dt = scene.n_fluid, scene.dt
     boundary_motion = make_boundary_motion(scene, particles)
-    flat_gathers = axis_name is not None if flat_gathers is None else flat_gathers
-    rates = make_rates(scene, particles, boundary_motion, axis_name, flat_gathers)
+    rates = make_rates(scene, particles, boundary_motion, axis_name,
+                       flat_gathers=axis_name is not None)
     search = neighbor_search(scene)
     rho0_f = jnp.asarray(particles.rho0[:nf], jnp.dtype(scene.precision))
     park = parking_positions(scene)

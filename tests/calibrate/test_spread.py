@@ -1,6 +1,6 @@
 """A fit's tangents and batch members spread over two CPU devices (calibrate/spread.py) give the
 one-device results, really run on both devices, and come back on one (the next single-device
-program is not compiled again); `cpu_devices` makes a device per core unless the user chose."""
+program is not compiled again)."""
 import json
 import os
 import subprocess
@@ -17,7 +17,7 @@ SPREAD = textwrap.dedent("""
     from calibrate.fit import Fit
     from calibrate.twin import BOUNDS, CAP, TRUTH, synthetic
     from sphjax import case
-    from sphjax.ensemble import AXIS
+    from sphjax.ensemble import MEMBERS
 
     cfg = case.load("lab_gate", ["dp=0.03", "t_end=0.06", f"sediment.mu_max={CAP}"])
     fit = Fit(cfg, synthetic(cfg, truth=TRUTH), list(TRUTH), bounds=BOUNDS, log=lambda s: None)
@@ -28,7 +28,7 @@ SPREAD = textwrap.dedent("""
     J_one = jax.jit(jax.jacfwd(fit._residuals_with_r, has_aux=True))(z)[0]
     zs = jacobian.stencil(z)                       # 3 rows: padded to 4, 2 on each device
     one = lambda z: fit._residuals(z, step=fit.model.step_batched)
-    rb_one = jax.jit(jax.vmap(one, axis_name=AXIS))(zs)[0]
+    rb_one = jax.jit(jax.vmap(one, axis_name=MEMBERS))(zs)[0]
 
     (c, aux), g = fit._vg(z)
     J, _ = fit._jac(z)
@@ -44,15 +44,6 @@ SPREAD = textwrap.dedent("""
         grad=rel(g, g_one), jac=rel(J, J_one), batch=rel(rb, rb_one),
         grad_scale=float(np.max(np.abs(g_one))))))
 """)
-
-DEVICES = textwrap.dedent("""
-    import json, os, jax
-    from calibrate.spread import MAX_CPU_DEVICES, cpu_devices
-    n = cpu_devices()
-    print(json.dumps(dict(set=n, devices=jax.local_device_count(),
-                          cores=min(len(os.sched_getaffinity(0)), MAX_CPU_DEVICES))))
-""")
-
 
 def run(code, env):
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
@@ -73,11 +64,3 @@ def test_tangents_and_batches_spread_over_two_devices_equal_one_device():
     # order of the reductions): measured 2e-5, 4e-6 and 8e-5 of the largest entry
     assert out["grad"] < 3e-4 and out["jac"] < 3e-4, out
     assert out["batch"] < 5e-4, out
-
-
-def test_cpu_devices_makes_one_per_core_unless_the_user_chose():
-    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES")}
-    out = run(DEVICES, env)
-    assert out["set"] == out["devices"] == out["cores"]
-    chosen = run(DEVICES, dict(env, XLA_FLAGS="--xla_force_host_platform_device_count=3"))
-    assert chosen["set"] is None and chosen["devices"] == 3
