@@ -12,7 +12,7 @@ import sys
 
 import calibrate.cli
 import sphjax.cli
-from sphjax import __version__
+from sphjax import __version__, compile_cache
 from sphjax.case import CaseError
 
 
@@ -27,6 +27,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    compile_cache.enable()  # sets JAX's config only: starts nothing (see --coordinator below)
     try:
         return args.func(args)
     except Exception as e:

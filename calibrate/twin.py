@@ -17,7 +17,7 @@ import json
 import jax
 import numpy as np
 
-from sphjax import case
+from sphjax import case, compile_cache
 
 from . import observations
 from .fit import Fit
@@ -59,6 +59,7 @@ def main():
     ap.add_argument("--truth", default=None, help="mu_B,tau_B (default: TRUTH)")
     ap.add_argument("--obs-width", type=float, default=1.0)
     a = ap.parse_args()
+    compile_cache.enable()
     if a.x64:
         jax.config.update("jax_enable_x64", True)
     over = [f"dp={a.dp}", f"t_end={a.t_end}", f"sediment.mu_max={CAP}"]

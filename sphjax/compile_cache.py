@@ -1,0 +1,50 @@
+"""JAX's persistent compilation cache for the `sphjax` commands: a program compiled once (a
+case's rollout chunk, a fit's gradient, an ensemble's batch) is read back from disk by every
+later process that compiles the same program (same case and sizes, same devices, same
+jax/jaxlib), instead of compiled again. A fit at the lab case's dp 0.02 is about half
+compiling (BENCHMARKS.md "Compiling once").
+
+Where: $SPHJAX_CACHE if set (a directory; "off" turns the cache off), else
+$XDG_CACHE_HOME/sphjax/xla (~/.cache/sphjax/xla), at most MAX_BYTES (the least recently used
+programs are dropped first). A user's own JAX cache setting (JAX_COMPILATION_CACHE_DIR, or
+jax.config's jax_compilation_cache_dir) is left as it is. XLA:CPU refuses a cached program
+compiled for another CPU (its instruction set) and compiles it again, so a cache directory
+shared between machines is safe. In Python (a notebook, a script) call `enable()` before the
+first computation to get the same.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+
+ENV = "SPHJAX_CACHE"
+OFF = ("off", "0", "no", "none", "false")
+MAX_BYTES = 2 << 30        # 2 GiB; a lab-case fit writes ~2 MB, a run a few hundred kB
+MIN_COMPILE_S = 0.0        # every program: a fit's many small ones add up (measured: BENCHMARKS)
+
+
+def default_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "sphjax" / "xla"
+
+
+def enable(path: str | os.PathLike | None = None) -> Path | None:
+    """Turn the persistent compilation cache on (before JAX compiles anything); returns its
+    directory, or None when it stays off ($SPHJAX_CACHE=off, or the directory cannot be made)
+    or the user's own JAX setting is kept (then nothing is changed)."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir:
+        return None
+    choice = os.environ.get(ENV, "").strip()
+    if path is None and choice.lower() in OFF:
+        return None
+    where = Path(path or choice or default_dir()).expanduser()
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a read-only home, say: run without the cache rather than fail
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(where))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
+    jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
+    return where
