@@ -38,7 +38,7 @@ def gradient_on_one_device(fit):
     (calibrate/spread.py), to time the spread against."""
     import jax.numpy as jnp
 
-    cost = lambda z: fit._cost_aux(z, tangent=True)[0]  # noqa: E731
+    cost = lambda z: fit._cost_aux(z, fit.data, tangent=True)[0]  # noqa: E731
     return jax.jit(lambda z: jax.vmap(lambda v: jax.jvp(cost, (z,), (v,)))(
         jnp.eye(z.shape[0], dtype=z.dtype)))
 

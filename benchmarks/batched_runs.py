@@ -60,8 +60,9 @@ def main():
     zs3 = jnp.asarray(jacobian.stencil(np.asarray(z)), z.dtype)
     zs8 = z + 0.1 * jnp.asarray(np.random.default_rng(0).normal(size=(8, 2)), z.dtype)
     ens, ens_one = ensemble_chunk(a.dp, a.t_end, 4)
-    calls = {"one run": lambda: fit._res_fn(z), "fit batch, 3": lambda: fit._res_batch_fn(zs3),
-             "fit batch, 8": lambda: fit._res_batch_fn(zs8), "one chunk": ens_one,
+    calls = {"one run": lambda: fit._res_fn(z, fit.data),
+             "fit batch, 3": lambda: fit._res_batch_fn(zs3, fit.data),
+             "fit batch, 8": lambda: fit._res_batch_fn(zs8, fit.data), "one chunk": ens_one,
              "ensemble chunk, 4": ens}
     alternated(calls, 1)  # compiles
     runs = alternated(calls, a.rounds)

@@ -72,12 +72,12 @@ def main():
     fit = Fit(cfg, obs, s["names"], log=lambda m: None)
     z = np.asarray(fit.to_z(s["at"] if s["at"] else [cfg[n] for n in s["names"]]))
     zs = jacobian.stencil(z)
-    one = lambda z: fit._residuals(z, step=fit.model.step_batched)  # noqa: E731
+    one = lambda z: fit._residuals(z, fit.data, step=fit.model.step_batched)  # noqa: E731
     fns = dict(
-        forward=(jax.jit(lambda z: fit._cost_aux(z)[0]), z),
-        gradient_spread=(fit._vg_fn, z),
+        forward=(jax.jit(lambda z: fit._cost_aux(z, fit.data)[0]), z),
+        gradient_spread=(lambda z: fit._vg_fn(z, fit.data), z),
         gradient_one_device=(gradient_on_one_device(fit), z),
-        batch_spread=(fit._res_batch_fn, zs),
+        batch_spread=(lambda zs: fit._res_batch_fn(zs, fit.data), zs),
         batch_one_device=(jax.jit(jax.vmap(one, axis_name=MEMBERS)), zs))
     calls = {k: (lambda f=f, x=x: f(x)) for k, (f, x) in fns.items()}
     alternated(calls, 1)  # compiles

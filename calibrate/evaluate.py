@@ -73,6 +73,9 @@ class Evaluations:
         self.obs_v = jnp.asarray(obs.value, dtype)
         scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
         self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
+        # the values and weights enter every program as an argument, not a constant: a fit to
+        # other data at the same times reads its compiled programs back (sphjax.compile_cache)
+        self.data = (np.asarray(self.obs_v), np.asarray(self.rw))
         self.traces = 0  # incremented when the residual function is (re)traced
         self._compile()
 
@@ -103,28 +106,30 @@ class Evaluations:
     def to_z(self, p):
         return self.project(jnp.log(jnp.asarray(p, self.lo.dtype)))
 
-    def _residuals(self, z, step=None, tangent=False):
-        """tangent: for a forward-mode program (jvp, jacfwd: the model's list for those)."""
+    def _residuals(self, z, data, step=None, tangent=False):
+        """data: (observed values, residual weights), `self.data`. tangent: for a forward-mode
+        program (jvp, jacfwd: the model's list for those)."""
         self.traces += 1
         p = self.to_params(z)
         params = self.params.replace(**{f: p[i] for i, f in enumerate(self.fields)})
         pred, aux = self.model.forward(params, step=step, tangent=tangent)
-        return self.rw * (pred - self.obs_v), (pred, aux)
+        value, weight = data
+        return weight * (pred - value), (pred, aux)
 
-    def _residuals_batch(self, zs):
+    def _residuals_batch(self, zs, data):
         """_residuals over the rows of zs in one vmapped rollout, whose members rebuild their
         neighbour lists together (one lax.cond for the batch, as in sphjax.ensemble). (Its
         members in turn, `jax.lax.map`, measured the same on the CPU: BENCHMARKS "Batched
         runs".)"""
-        one = lambda z: self._residuals(z, step=self.model.step_batched)  # noqa: E731
-        return over_devices(jax.vmap(one, axis_name=MEMBERS))(zs)
+        one = lambda z, data: self._residuals(z, data, step=self.model.step_batched)  # noqa: E731
+        return over_devices(jax.vmap(one, in_axes=(0, None), axis_name=MEMBERS))(zs, data)
 
-    def _residuals_with_r(self, z):
-        r, aux = self._residuals(z, tangent=True)
+    def _residuals_with_r(self, z, data):
+        r, aux = self._residuals(z, data, tangent=True)
         return r, (r, aux)
 
-    def _cost_aux(self, z, tangent=False):
-        r, aux = self._residuals(z, tangent=tangent)
+    def _cost_aux(self, z, data, tangent=False):
+        r, aux = self._residuals(z, data, tangent=tangent)
         return 0.5 * jnp.sum(r * r), aux
 
     def error(self, r) -> float:
@@ -142,7 +147,8 @@ class Evaluations:
         self._res_batch_fn = jax.jit(self._residuals_batch)
         self._jac_ad_fn = jax.jit(self._jacobian_forward)
         tangent = functools.partial(self._residuals, tangent=True)
-        self._jvp_fn = jax.jit(lambda z, v: jax.jvp(tangent, (z,), (v,), has_aux=True))
+        self._jvp_fn = jax.jit(lambda z, v, data: jax.jvp(lambda z: tangent(z, data), (z,), (v,),
+                                                          has_aux=True))
         self._vg_fn = jax.jit(self._value_and_grad_forward if self._forward_grad
                               else self._value_and_grad_reverse)
 
@@ -157,39 +163,40 @@ class Evaluations:
         return ("forward mode (jax.jvp, one tangent per parameter)" if self._forward_grad
                 else "reverse mode (jax.value_and_grad)")
 
-    def _tangents(self, f, z):
-        """(f(z), (k, ...) its derivative along each of z's k axes, aux) by forward mode: one
-        tangent per parameter, vmapped through one rollout (no checkpoint, no per-step memory),
-        the tangents spread over the devices (calibrate/spread.py)."""
+    def _tangents(self, f, z, data):
+        """(f(z, data), (k, ...) its derivative in z along each of z's k axes, aux) by forward
+        mode: one tangent per parameter, vmapped through one rollout (no checkpoint, no per-step
+        memory), the tangents spread over the devices (calibrate/spread.py)."""
         basis = jnp.eye(z.shape[0], dtype=z.dtype)
-        along = lambda basis, z: jax.vmap(  # noqa: E731
-            lambda v: jax.jvp(f, (z,), (v,), has_aux=True))(basis)
-        y, dy, aux = over_devices(along)(basis, z)
+        along = lambda basis, z, data: jax.vmap(  # noqa: E731
+            lambda v: jax.jvp(lambda z: f(z, data), (z,), (v,), has_aux=True))(basis)
+        y, dy, aux = over_devices(along)(basis, z, data)
         first = lambda a: a[0]  # noqa: E731  (every tangent's primal is the same)
         return first(y), dy, jax.tree.map(first, aux)
 
-    def _value_and_grad_forward(self, z):
+    def _value_and_grad_forward(self, z, data):
         """((cost, aux), grad) as jax.value_and_grad gives it, by forward mode (`_tangents`)."""
-        cost, dcost, aux = self._tangents(functools.partial(self._cost_aux, tangent=True), z)
+        cost, dcost, aux = self._tangents(functools.partial(self._cost_aux, tangent=True), z,
+                                          data)
         return (cost, aux), dcost
 
-    def _jacobian_forward(self, z):
+    def _jacobian_forward(self, z, data):
         """(J, (r, (pred, aux))) as jax.jacfwd(_residuals_with_r, has_aux=True) gives it, the
         tangents spread over the devices (`_tangents`)."""
-        _, dr, aux = self._tangents(self._residuals_with_r, z)
+        _, dr, aux = self._tangents(self._residuals_with_r, z, data)
         return dr.T, aux
 
-    def _value_and_grad_reverse(self, z):
+    def _value_and_grad_reverse(self, z, data):
         """((cost, aux), grad) by jax.value_and_grad (reverse mode, checkpointed steps), on the
         forward's list: the sub-lists' indices would be saved at every step (0.16 -> 0.23 MB per
         step) for a time within the noise (0.80-0.98)."""
-        return jax.value_and_grad(self._cost_aux, has_aux=True)(z)
+        return jax.value_and_grad(self._cost_aux, has_aux=True)(z, data)
 
     def _call(self, fn, aux_of, *args):
         # in from the host, out on one device: a program spread over several devices
         # (over_devices) refuses inputs committed to one, and its outputs, on all of them, would
         # make the next single-device program compile again for all of them and run on each
-        args = tuple(np.asarray(a) for a in args)
+        args = tuple(np.asarray(a) for a in args) + (self.data,)
         for attempt in range(GROW_ATTEMPTS + 1):
             out = jax.tree.map(_on_one_device, getattr(self, fn)(*args))
             if not bool(np.any(np.asarray(aux_of(out)["overflow"]))):

@@ -136,3 +136,25 @@ def test_differentiated_programs_run_on_the_wall_sub_lists_with_the_same_residua
     r_ad, jv, _ = fit._jvp(z, np.ones(len(z)))
     assert np.abs(np.asarray(r_plain)).max() > 1e-3 and np.all(np.isfinite(np.asarray(jv)))
     np.testing.assert_allclose(np.asarray(r_ad), np.asarray(r_plain), rtol=1e-4, atol=1e-6)
+
+
+def test_other_data_at_the_same_times_is_the_same_program(small_fit):
+    """The observed values and weights are arguments of the fit's programs, not constants: a fit
+    to other values at the same times lowers to the same programs (what JAX's persistent cache
+    keys on, sphjax.compile_cache), and its residuals are those of its own data."""
+    from calibrate.observations import Observations
+
+    fit = small_fit
+    o = fit.obs
+    other = Fit(fit.cfg, Observations(o.quantity, o.t, o.x, 1.1 * o.value, o.weight), NAMES,
+                bounds=BOUNDS, log=lambda s: None)
+    z = fit.to_z(2 * np.array(list(TRUTH.values())))
+    for k, args in (("_res_fn", (z,)), ("_vg_fn", (z,)), ("_jac_ad_fn", (z,))):
+        text = [getattr(f, k).lower(*args, f.data).as_text() for f in (fit, other)]
+        assert text[0] == text[1], k
+    r, (pred, _) = fit._res(z)
+    r_other, (pred_other, _) = other._res(z)
+    np.testing.assert_array_equal(pred_other, pred)          # the same model run
+    expected = (pred - 1.1 * o.value) / np.abs(1.1 * o.value)  # eq. 26 against the new values
+    np.testing.assert_allclose(r_other, o.weight * expected, rtol=1e-5, atol=1e-7)
+    assert np.max(np.abs(np.asarray(r_other) - np.asarray(r))) > 1e-3

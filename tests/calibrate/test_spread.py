@@ -22,18 +22,18 @@ SPREAD = textwrap.dedent("""
     cfg = case.load("lab_gate", ["dp=0.03", "t_end=0.06", f"sediment.mu_max={CAP}"])
     fit = Fit(cfg, synthetic(cfg, truth=TRUTH), list(TRUTH), bounds=BOUNDS, log=lambda s: None)
     z = np.asarray(fit.to_z(2 * np.array(list(TRUTH.values()))))
-    cost = lambda z: fit._cost_aux(z, tangent=True)[0]
+    cost = lambda z: fit._cost_aux(z, fit.data, tangent=True)[0]
     basis = jnp.eye(2, dtype=z.dtype)
     g_one = jax.jit(lambda z: jax.vmap(lambda v: jax.jvp(cost, (z,), (v,))[1])(basis))(z)
-    J_one = jax.jit(jax.jacfwd(fit._residuals_with_r, has_aux=True))(z)[0]
+    J_one = jax.jit(jax.jacfwd(fit._residuals_with_r, has_aux=True))(z, fit.data)[0]
     zs = jacobian.stencil(z)                       # 3 rows: padded to 4, 2 on each device
-    one = lambda z: fit._residuals(z, step=fit.model.step_batched)
+    one = lambda z: fit._residuals(z, fit.data, step=fit.model.step_batched)
     rb_one = jax.jit(jax.vmap(one, axis_name=MEMBERS))(zs)[0]
 
     (c, aux), g = fit._vg(z)
     J, _ = fit._jac(z)
     rb, _ = fit._res_batch(zs)
-    parts = {k: getattr(fit, k).lower(*a).as_text().count("num_partitions = 2")
+    parts = {k: getattr(fit, k).lower(*a, fit.data).as_text().count("num_partitions = 2")
              for k, a in (("_vg_fn", (z,)), ("_jac_ad_fn", (z,)), ("_res_batch_fn", (zs,)))}
     fit._res(z); fit._res(np.asarray(c)[None] * 0 + z)  # after the spread programs' outputs
     rel = lambda a, b: float(np.max(np.abs(np.asarray(a) - b)) / np.max(np.abs(b)))
