@@ -108,9 +108,9 @@ class _StubModel:
 def test_an_overflow_grows_what_ran_out_and_redoes_the_evaluation(codes, sublists):
     fit = Fit.__new__(Fit)
     fit.model, fit.capacity_multiplier, said = _StubModel(), 1.0, []
-    fit.log, fit._compile = said.append, lambda: None
-    left = iter(codes)
-    fit._stub = lambda: ("result", {"overflow": np.asarray(next(left))})
+    fit.log, fit._compile, fit.data = said.append, lambda: None, ("values", "weights")
+    left = iter(codes)  # a program takes the data last (Fit._call passes it)
+    fit._stub = lambda data: ("result", {"overflow": np.asarray(next(left))})
     assert fit._call("_stub", lambda o: o[1])[0] == "result"
     assert fit.model.grown == (1 if sublists else 0)
     assert fit.model.allocated == ([] if sublists else [1.25])
