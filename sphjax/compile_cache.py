@@ -5,8 +5,11 @@ jax/jaxlib), instead of compiled again. A fit at the lab case's dp 0.02 is about
 compiling (BENCHMARKS.md "Compiling once").
 
 Where: $SPHJAX_CACHE if set (a directory; "off" turns the cache off), else
-$XDG_CACHE_HOME/sphjax/xla (~/.cache/sphjax/xla), at most MAX_BYTES (the least recently used
-programs are dropped first). A user's own JAX cache setting (JAX_COMPILATION_CACHE_DIR, or
+$XDG_CACHE_HOME/sphjax/xla (~/.cache/sphjax/xla). When a command starts and finds it over
+MAX_BYTES, the programs written longest ago are deleted down to 3/4 of it (`prune`). (JAX's own
+size cap, jax_compilation_cache_max_size, scans the whole directory at every write: measured
+37 ms per program at 1,000 entries, 146 ms at 3,000, i.e. 16 s more for a fit's 111 programs
+once a few dozen runs have filled it.) A user's own JAX cache setting (JAX_COMPILATION_CACHE_DIR, or
 jax.config's jax_compilation_cache_dir) is left as it is. XLA:CPU refuses a cached program
 compiled for another CPU (its instruction set) and compiles it again, so a cache directory
 shared between machines is safe. In Python (a notebook, a script) call `enable()` before the
@@ -21,7 +24,7 @@ import jax
 
 ENV = "SPHJAX_CACHE"
 OFF = ("off", "0", "no", "none", "false")
-MAX_BYTES = 2 << 30        # 2 GiB; a lab-case fit writes ~2 MB, a run a few hundred kB
+MAX_BYTES = 2 << 30        # 2 GiB; a lab-case fit writes ~2 MB, a run ~1 MB
 MIN_COMPILE_S = 0.0        # every program: a fit's many small ones add up (measured: BENCHMARKS)
 
 
@@ -44,7 +47,34 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
         where.mkdir(parents=True, exist_ok=True)
     except OSError:  # a read-only home, say: run without the cache rather than fail
         return None
+    prune(where, MAX_BYTES)
     jax.config.update("jax_compilation_cache_dir", str(where))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
-    jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
     return where
+
+
+def prune(where: Path, max_bytes: int) -> int:
+    """Delete the files of `where` written longest ago until they total at most 3/4 of
+    max_bytes, when they total more than max_bytes; returns how many were deleted."""
+    files = []
+    for p in Path(where).iterdir():
+        try:
+            st = p.stat()
+        except OSError:  # deleted meanwhile by another process
+            continue
+        if p.is_file():
+            files.append((st.st_mtime, st.st_size, p))
+    total = sum(size for _, size, _ in files)
+    if total <= max_bytes:
+        return 0
+    deleted = 0
+    for _, size, p in sorted(files, key=lambda f: f[0]):
+        if total <= 0.75 * max_bytes:
+            break
+        try:
+            p.unlink()
+        except OSError:
+            continue
+        total -= size
+        deleted += 1
+    return deleted

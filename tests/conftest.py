@@ -11,10 +11,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache = tempfile.mkdtemp(prefix="sphjax-xla-")
     atexit.register(shutil.rmtree, _cache, ignore_errors=True)
-    # every program, as sphjax's commands cache them (sphjax/compile_cache.py), and with a size
-    # cap, which makes JAX read and write entries under a file lock (two workers, subprocesses)
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
-    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(8 << 30))
 import jax  # noqa: E402
 import pytest  # noqa: E402
 

@@ -66,3 +66,15 @@ def test_off_and_a_users_own_jax_cache_are_respected(tmp_path):
     own = tmp_path / "own"
     mine = run(tmp_path / "mine", XDG_CACHE_HOME=str(xdg), JAX_COMPILATION_CACHE_DIR=str(own))
     assert mine["dir"] == str(own) and mine["misses"] > 0 and not (xdg / "sphjax").exists()
+
+
+def test_an_outgrown_cache_loses_the_programs_written_longest_ago(tmp_path):
+    from sphjax.compile_cache import prune
+
+    for i in range(10):  # 10 programs of 100 bytes, written at t = 0, 10, ..., 90 s
+        p = tmp_path / f"program{i}-cache"
+        p.write_bytes(b"x" * 100)
+        os.utime(p, (1000 + 10 * i, 1000 + 10 * i))
+    assert prune(tmp_path, 1000) == 0 and len(list(tmp_path.iterdir())) == 10  # at the cap
+    assert prune(tmp_path, 800) == 4    # over it: down to 3/4 of it (600), the oldest first
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"program{i}-cache" for i in range(4, 10)]
