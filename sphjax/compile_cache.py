@@ -5,19 +5,31 @@ jax/jaxlib), instead of compiled again. A fit at the lab case's dp 0.02 is about
 compiling (BENCHMARKS.md "Compiling once").
 
 Where: $SPHJAX_CACHE if set (a directory; "off" turns the cache off), else
-$XDG_CACHE_HOME/sphjax/xla (~/.cache/sphjax/xla). When a command starts and finds it over
+$XDG_CACHE_HOME/sphjax/xla (~/.cache/sphjax/xla), in a folder per CPU (`machine_key`: the
+instruction set the programs were compiled for). When a command starts and finds it over
 MAX_BYTES, the programs written longest ago are deleted down to 3/4 of it (`prune`). (JAX's own
 size cap, jax_compilation_cache_max_size, scans the whole directory at every write: measured
 37 ms per program at 1,000 entries, 146 ms at 3,000, i.e. 16 s more for a fit's 111 programs
 once a few dozen runs have filled it.) A user's own JAX cache setting (JAX_COMPILATION_CACHE_DIR, or
-jax.config's jax_compilation_cache_dir) is left as it is. XLA:CPU refuses a cached program
-compiled for another CPU (its instruction set) and compiles it again, so a cache directory
-shared between machines is safe. In Python (a notebook, a script) call `enable()` before the
-first computation to get the same.
+jax.config's jax_compilation_cache_dir) is left as it is. In Python (a notebook, a script) call
+`enable()` before the first computation to get the same.
+
+Why a folder per CPU, and why XLA's own log is hushed: jaxlib 0.10.1's CPU loader compares the
+features a program was compiled for with the host's and, finding LLVM's tuning flags
++prefer-no-gather/+prefer-no-scatter among the first but never the second (jax-ml/jax#38445,
+openxla/xla#44565), logs two ERROR lines per program read back ("... could lead to execution
+errors such as SIGILL", 222 lines for a warm fit) and loads it anyway. So the check is no
+protection on a home directory shared between machines of different instruction sets (hence the
+folder per CPU), and its lines are noise: `enable` raises XLA's C++ log threshold to FATAL
+unless the user chose one (TF_CPP_MIN_LOG_LEVEL other than JAX's default 1) or a GPU plugin is
+installed (whose own C++ messages matter). TF_CPP_MIN_LOG_LEVEL=0 shows everything again.
 """
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import os
+import platform
 from pathlib import Path
 
 import jax
@@ -33,6 +45,20 @@ def default_dir() -> Path:
     return Path(base) / "sphjax" / "xla"
 
 
+def machine_key() -> str:
+    """<architecture>-<hash of the CPU's feature flags> (Linux: /proc/cpuinfo's flags or
+    Features line; elsewhere the processor's name): the folder of this CPU's programs."""
+    flags = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line.split(":", 1)[1] for line in f
+                          if line.split(":")[0].strip() in ("flags", "Features")), flags)
+    except OSError:
+        pass
+    digest = hashlib.sha256(" ".join(sorted(flags.split())).encode()).hexdigest()[:12]
+    return f"{platform.machine() or 'cpu'}-{digest}"
+
+
 def enable(path: str | os.PathLike | None = None) -> Path | None:
     """Turn the persistent compilation cache on (before JAX compiles anything); returns its
     directory, or None when it stays off ($SPHJAX_CACHE=off, or the directory cannot be made)
@@ -42,7 +68,7 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     choice = os.environ.get(ENV, "").strip()
     if path is None and choice.lower() in OFF:
         return None
-    where = Path(path or choice or default_dir()).expanduser()
+    where = Path(path or choice or default_dir()).expanduser() / machine_key()
     try:
         where.mkdir(parents=True, exist_ok=True)
     except OSError:  # a read-only home, say: run without the cache rather than fail
@@ -50,7 +76,14 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     prune(where, MAX_BYTES)
     jax.config.update("jax_compilation_cache_dir", str(where))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
+    if (os.environ.get("TF_CPP_MIN_LOG_LEVEL", "1") == "1"
+            and not any(importlib.util.find_spec(m) for m in GPU_PLUGINS)):
+        from jax._src.lib import utils  # what jax.config's jax_logging_level sets, C++ only
+        utils.absl_set_min_log_level(3)
     return where
+
+
+GPU_PLUGINS = ("jax_cuda12_plugin", "jax_cuda13_plugin", "jax_rocm60_plugin", "jax_rocm7_plugin")
 
 
 def prune(where: Path, max_bytes: int) -> int:

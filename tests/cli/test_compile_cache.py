@@ -11,6 +11,8 @@ import textwrap
 import h5py
 import numpy as np
 
+from sphjax.compile_cache import machine_key
+
 ROOT = os.path.join(os.path.dirname(__file__), "../..")
 
 RUN = textwrap.dedent("""
@@ -36,7 +38,7 @@ def run(out, **env):
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["rc"] == 0, res.stderr[-2000:]
-    return out
+    return dict(out, stderr=res.stderr)
 
 
 def frames(out):
@@ -48,11 +50,13 @@ def test_a_second_run_reads_every_program_back_and_gives_the_same_numbers(tmp_pa
     xdg = tmp_path / "xdg"
     cold = run(tmp_path / "cold", XDG_CACHE_HOME=str(xdg))
     warm = run(tmp_path / "warm", XDG_CACHE_HOME=str(xdg))
-    where = xdg / "sphjax" / "xla"
+    where = xdg / "sphjax" / "xla" / machine_key()     # a folder per CPU
     assert cold["dir"] == warm["dir"] == str(where)
     assert cold["misses"] > 0 and cold["hits"] == 0
     assert len(list(where.glob("*-cache"))) >= cold["misses"]
     assert warm["misses"] == 0 and warm["hits"] == cold["misses"]
+    # reading programs back logs nothing (XLA's loader would: two lines per program, jax#38445)
+    assert "cpu_aot_loader" not in warm["stderr"] and len(warm["stderr"].splitlines()) <= 2
     cold_frames, warm_frames = frames(tmp_path / "cold"), frames(tmp_path / "warm")
     assert len(cold_frames["time"]) >= 2
     for k, v in cold_frames.items():
