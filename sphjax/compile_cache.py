@@ -68,10 +68,10 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     choice = os.environ.get(ENV, "").strip()
     if path is None and choice.lower() in OFF:
         return None
-    where = Path(path or choice or default_dir()).expanduser() / machine_key()
     try:
+        where = Path(path or choice or default_dir()).expanduser() / machine_key()
         where.mkdir(parents=True, exist_ok=True)
-    except OSError:  # a read-only home, say: run without the cache rather than fail
+    except (OSError, RuntimeError):  # a read-only or unknown home: run without the cache
         return None
     prune(where, MAX_BYTES)
     jax.config.update("jax_compilation_cache_dir", str(where))
