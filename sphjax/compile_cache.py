@@ -30,6 +30,7 @@ import hashlib
 import importlib.util
 import os
 import platform
+import stat
 from pathlib import Path
 
 import jax
@@ -38,6 +39,7 @@ ENV = "SPHJAX_CACHE"
 OFF = ("off", "0", "no", "none", "false")
 MAX_BYTES = 2 << 30        # 2 GiB; a lab-case fit writes ~2 MB, a run ~1 MB
 MIN_COMPILE_S = 0.0        # every program: a fit's many small ones add up (measured: BENCHMARKS)
+GPU_PLUGINS = ("jax_cuda12_plugin", "jax_cuda13_plugin", "jax_rocm60_plugin", "jax_rocm7_plugin")
 
 
 def default_dir() -> Path:
@@ -63,7 +65,7 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     """Turn the persistent compilation cache on (before JAX compiles anything); returns its
     directory, or None when it stays off ($SPHJAX_CACHE=off, or the directory cannot be made)
     or the user's own JAX setting is kept (then nothing is changed)."""
-    if os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir:
+    if jax.config.jax_compilation_cache_dir:  # (JAX reads JAX_COMPILATION_CACHE_DIR into it)
         return None
     choice = os.environ.get(ENV, "").strip()
     if path is None and choice.lower() in OFF:
@@ -83,9 +85,6 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     return where
 
 
-GPU_PLUGINS = ("jax_cuda12_plugin", "jax_cuda13_plugin", "jax_rocm60_plugin", "jax_rocm7_plugin")
-
-
 def prune(where: Path, max_bytes: int) -> int:
     """Delete the files of `where` written longest ago until they total at most 3/4 of
     max_bytes, when they total more than max_bytes; returns how many were deleted."""
@@ -95,7 +94,7 @@ def prune(where: Path, max_bytes: int) -> int:
             st = p.stat()
         except OSError:  # deleted meanwhile by another process
             continue
-        if p.is_file():
+        if stat.S_ISREG(st.st_mode):
             files.append((st.st_mtime, st.st_size, p))
     total = sum(size for _, size, _ in files)
     if total <= max_bytes:

@@ -11,7 +11,7 @@ import textwrap
 import h5py
 import numpy as np
 
-from sphjax.compile_cache import machine_key
+from sphjax.compile_cache import machine_key, prune
 
 ROOT = os.path.join(os.path.dirname(__file__), "../..")
 
@@ -73,8 +73,6 @@ def test_off_and_a_users_own_jax_cache_are_respected(tmp_path):
 
 
 def test_an_outgrown_cache_loses_the_programs_written_longest_ago(tmp_path):
-    from sphjax.compile_cache import prune
-
     for i in range(10):  # 10 programs of 100 bytes, written at t = 0, 10, ..., 90 s
         p = tmp_path / f"program{i}-cache"
         p.write_bytes(b"x" * 100)
