@@ -117,6 +117,19 @@ def json_ready(x):
     return x
 
 
+def next_jacobian(jacobian, why, res, label):
+    """(jacobian, why) for the stage after `label`: once an auto check there chose differences,
+    the later stages (finer dp, longer horizon: rollouts no smoother) start on them too,
+    without another check (the Birnbaum fit's at dp 0.006 took 58 s, a sixth of the fit);
+    an exact Jacobian that agreed is checked again at the next stage."""
+    if jacobian != "auto":
+        return jacobian, why
+    checked = next((h["jacobian"] for h in res["history"] if "check" in h["jacobian"]), None)
+    if checked is None or checked["used"] != "fd":
+        return jacobian, why
+    return "fd", f"auto: the {label} stage's check found {checked['reason']}"
+
+
 def main(args) -> int:
     from sphjax.distributed import cpu_devices
 
@@ -169,6 +182,7 @@ def main(args) -> int:
     first_label, first_sets = levels[0]
     levels = [(f"{first_label}, t <= {t:g} s", first_sets, t) for t in horizons] + \
         [(label, level_sets, None) for label, level_sets in levels]
+    jacobian, why = args.jacobian, None
     for k, (label, level_sets, horizon) in enumerate(levels):
         level_cfg = case.load(args.case, level_sets) if level_sets is not sets else cfg
         level_obs = observations.until(obs, horizon) if horizon is not None else obs
@@ -176,22 +190,24 @@ def main(args) -> int:
                   bounds=bounds, log=log)
         log(f"calibrating {', '.join(names)} of {cfg['name']} at {label} "
             f"({fit.scene.n_fluid} particles, dt {fit.scene.dt:.3g} s) on {len(level_obs)} "
-            f"observations, {args.method}, jacobian {args.jacobian}, "
+            f"observations, {args.method}, jacobian {jacobian}{f' ({why})' if why else ''}, "
             f"{jax.local_device_count()} {jax.default_backend()} device(s)")
         grid_s = 0.0
         if args.start == "global" and k == 0:
             start = fit.global_start(log=log)
             p_init, grid_s = start["best"], start["wall_s"]
-        res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=args.jacobian,
-                      p_init=p_init, log=log)
+        res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=jacobian,
+                      p_init=p_init, log=log, why=why)
         res["wall_s"] += grid_s
         t_all += res["wall_s"]
         p_init = res["fitted"]
         stages.append(dict(label=label, dp=fit.scene.dp, horizon=horizon,
                            observations=len(level_obs), fitted=res["fitted"],
                            error=res["error"], wall_s=res["wall_s"],
-                           iterations=len(res["history"])))
+                           iterations=len(res["history"]), jacobian=jacobian))
+        jacobian, why = next_jacobian(jacobian, why, res, label)
     res["defaults"] = chosen
+    res["jacobian"] = args.jacobian   # as asked; each stage's own in res["stages"]
     if start:
         res["global_start"] = start
     if len(stages) > 1:

@@ -91,13 +91,14 @@ class Fit(Evaluations):
                                                           check=cmp["columns"])
 
     def run(self, *, method="lm", iters=30, p_init=None, lr=0.1, tol=1e-6, ftol=FTOL, log=None,
-            jacobian="auto", broyden=BROYDEN):
+            jacobian="auto", broyden=BROYDEN, why=None):
         """jacobian (LM only): "ad" (jax.jacfwd through the rollout), "fd" (batched forward
         differences) or "auto": both at the start, the exact one while they agree, re-checked
         whenever LM rejects a step; once they disagree, differences for the rest of the fit.
         broyden: after each computed Jacobian, up to this many accepted steps update it by
         Broyden's rank-1 secant (the trial run's residuals: no extra run) instead of computing it
         anew; a step rejected with an updated Jacobian computes it anew.
+        why: the reason recorded for a given "ad" or "fd" (default: the flag).
         Stops on LM's own rules: a step below tol, two accepted steps in a row that lower the
         cost by less than ftol (relative) each, a rejected step (with a computed Jacobian) whose
         model promised less than ftol (`optim.stalled`), MAX_REJECTED rejections in a row, or
@@ -131,8 +132,8 @@ class Fit(Evaluations):
             else:
                 J, out = self._jac(z) if mode == "ad" else self._jac_fd(z, log=log)
                 n_fd += mode == "fd"
-                rec = dict(used=mode, reason=f"--jacobian {jacobian}" if jacobian != "auto"
-                           else "kept from the last check")
+                rec = dict(used=mode, reason=(why or f"--jacobian {jacobian}")
+                           if jacobian != "auto" else "kept from the last check")
             self._check(out[1][1], "fit")
             self._check_jacobian(J, mode)
             return J, out, rec

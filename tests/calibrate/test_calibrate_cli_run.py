@@ -49,14 +49,21 @@ def test_bad_landscape_one_line_error(capsys, tmp_path):
     assert not (tmp_path / "fit").exists()
 
 
+REFINED = ["dp=0.03", "t_end=0.04", f"sediment.mu_max={CAP}"]  # the refined fits' case
+
+
+def twin_csv(tmp_path):
+    """The lab case's twin observations (noise-free, every 0.01 s) at REFINED, as a CSV."""
+    csv = tmp_path / "obs.csv"
+    observations.save(synthetic(case.load("lab_gate", REFINED), truth=TRUTH, every=0.01), csv)
+    return csv
+
+
 def test_plain_command_with_global_start_and_refine_records_every_choice(tmp_path, capsys):
     """--start global on the first half of the curves (--horizon), LM there, then on all of
     them at a coarse dp, refined at the case's dp: calibration.json keeps the defaults it chose,
     the grid, every stage and the derivative of every iteration."""
-    sets = ["dp=0.03", "t_end=0.04", f"sediment.mu_max={CAP}"]
-    cfg = case.load("lab_gate", sets)
-    csv = tmp_path / "obs.csv"
-    observations.save(synthetic(cfg, truth=TRUTH, every=0.01), csv)
+    sets, csv = REFINED, twin_csv(tmp_path)
     out = tmp_path / "fit"
     argv = ["calibrate", "lab_gate", "--data", str(csv), "--start", "global", "--refine", "0.035",
             "--horizon", "0.02", "--iters", "1", "--jacobian", "fd", "--out", str(out)]
@@ -76,3 +83,36 @@ def test_plain_command_with_global_start_and_refine_records_every_choice(tmp_pat
     assert res["identifiability"] and res["identifiability"][0].startswith("sediment.mu_B = ")
     err = capsys.readouterr().err
     assert "global start: best grid point" in err and "at dp 0.03 " in err
+
+
+def test_auto_keeps_differences_after_a_coarse_check_chose_them(tmp_path, capsys, monkeypatch):
+    """--jacobian auto over --refine: once the coarse stage's check finds the exact derivative
+    unusable (forced here), the fine stage starts on differences without checking again, and
+    says why; an exact Jacobian that agreed is checked again at the next stage."""
+    from calibrate import cli, jacobian
+
+    calls = []
+
+    def disagree(*a, **k):
+        calls.append(1)
+        return dict(agree=False, reason="forced disagreement", columns=[])
+
+    monkeypatch.setattr(jacobian, "compare", disagree)
+    sets, csv = REFINED, twin_csv(tmp_path)
+    out = tmp_path / "fit"
+    argv = ["calibrate", "lab_gate", "--data", str(csv), "--refine", "0.035", "--iters", "1",
+            "--out", str(out)]
+    for s in sets + [f"{k}={3 * v}" for k, v in TRUTH.items()]:
+        argv += ["--set", s]
+    assert main(argv) == 0
+    res = json.loads((out / "calibration.json").read_text())
+    assert len(calls) == 1   # the coarse stage's check only
+    assert [s["jacobian"] for s in res["stages"]] == ["auto", "fd"] and res["jacobian"] == "auto"
+    first = res["history"][0]["jacobian"]   # the fine stage's first iteration
+    assert first["used"] == "fd" and "check" not in first
+    assert first["reason"] == "auto: the coarse dp 0.035 stage's check found forced disagreement"
+    assert "jacobian fd (auto: the coarse dp 0.035 stage's check" in capsys.readouterr().err
+    # an exact Jacobian that agreed: the next stage is auto again
+    agreed = dict(history=[dict(jacobian=dict(used="ad", reason="agree", check=[]))])
+    assert cli.next_jacobian("auto", None, agreed, "coarse") == ("auto", None)
+    assert cli.next_jacobian("ad", None, res, "coarse") == ("ad", None)
