@@ -1,7 +1,8 @@
 """The Rondon et al. (2011) loose column scored against its data (eq. 26 over the front and the
 profile at 0.66 s, the first 0.7 s): the case ships velocity Verlet because the paper's
-predictor-corrector gives the same errors (BENCHMARKS.md, "Rondon on velocity Verlet"), so the
-two must agree, and the fitted rheology must fit better than the case's hand-picked one."""
+predictor-corrector gives the same errors (BENCHMARKS.md, "Rondon, spinewine and the two-phase
+tank on velocity Verlet"), so the two must agree, and the fitted rheology must fit better than
+the case's hand-picked one."""
 import numpy as np
 
 from calibrate import observations
