@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sphjax import Phase, io, observe
+from sphjax import io, observe, plot
 
 
 def tank_length(run) -> float:
@@ -32,15 +32,14 @@ def tank_length(run) -> float:
 
 
 def profiles(run, t, x, width, length):
-    k = int(np.argmin(np.abs(run["time"] - t)))
-    nf = int(run["attrs"]["n_fluid"])
+    """(the frame's time, sediment and free-surface heights at x) of the frame nearest t."""
+    nf, sed, vol = plot._sediment_arrays(run)
+    k = plot._frame_at(run, t)
     pos = run["position"][k][:nf]
-    vol = run["mass"][:nf] / run["density"][k][:nf]
     here = np.isfinite(pos[:, 0])  # excluded particles read as NaN
-    sed = (run["phase"][:nf] == Phase.SEDIMENT) & here
     walls = (0.0, length)
-    hs = observe.sediment_height(np.nan_to_num(pos), vol, sed, x, width, walls)
-    hf = observe.free_surface_height(np.nan_to_num(pos), vol, here, x, width, walls)
+    hs = observe.sediment_height(np.nan_to_num(pos), vol[k], sed & here, x, width, walls)
+    hf = observe.free_surface_height(np.nan_to_num(pos), vol[k], here, x, width, walls)
     return float(run["time"][k]), np.asarray(hs), np.asarray(hf)
 
 

@@ -21,8 +21,6 @@ def main():
                     help="mu_B,tau_B pairs")
     ap.add_argument("--schemes", nargs="+", default=["predictor_corrector", "verlet"])
     a = ap.parse_args()
-    import jax
-
     from calibrate import observations
     from calibrate.fit import Fit
     from sphjax import case
@@ -37,9 +35,9 @@ def main():
                   bounds=[[1e-4, 5.0], [0.05, 500.0]])
         for p in points:
             z = np.asarray(fit.to_z(list(p)))
-            jax.block_until_ready(fit._res_fn(z, fit.data))   # compiles (once per scheme)
+            fit._res(z)   # compiles (once per scheme), grows the list if it runs out
             t0 = time.perf_counter()
-            r, (_, aux) = jax.block_until_ready(fit._res_fn(z, fit.data))
+            r, (_, aux) = fit._res(z)   # on the host when it returns
             row = dict(dp=a.dp, scheme=scheme, mu_B=p[0], tau_B=p[1],
                        eq26=fit.error(np.asarray(r)), run_s=time.perf_counter() - t0,
                        unstable=bool(np.any(np.asarray(aux["unstable"]))))

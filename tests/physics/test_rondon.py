@@ -19,7 +19,7 @@ def eq26(integrator, values=None):
     names = ["sediment.mu_B", "sediment.tau_B"]
     fit = Fit(cfg, obs, names, bounds=[[1e-3, 0.5], [1.0, 500.0]])
     values = [cfg[n] for n in names] if values is None else values
-    r, (_, aux) = fit._res_fn(np.asarray(fit.to_z(values)), fit.data)
+    r, (_, aux) = fit._res(np.asarray(fit.to_z(values)))   # grows the list if it runs out
     assert not np.any(np.asarray(aux["unstable"]))
     return fit.error(np.asarray(r))
 
