@@ -1,38 +1,81 @@
 #!/usr/bin/env bash
 # The GPU throughput table in one command (BENCHMARKS.md, "GPU"):
 #
-#   benchmarks/gpu.sh              # on a CUDA 12 machine: venv .venv-gpu with jax[cuda12]==0.10.1
-#   benchmarks/gpu.sh --cpu-small  # the same benchmark on a CPU at N <= 2e4 and 8 members
+#   benchmarks/gpu.sh                 # a CUDA 12 machine with a package index: venv .venv-gpu
+#                                     # with jax[cuda12]==0.10.1 and the project
+#   benchmarks/gpu.sh --download DIR  # here, with a package index: the wheels --offline needs
+#   benchmarks/gpu.sh --offline DIR   # a GPU machine with no package index whose python3 has
+#                                     # JAX and its CUDA plugin already: the wheels in DIR
+#                                     # (jax-md and jraph) beside it, the project from this tree
+#   benchmarks/gpu.sh --cpu-small     # the same benchmark on a CPU at N <= 2e4 and 8 members
 #
-# Makes (or reuses) the virtual environment $VENV (default .venv-gpu), installs the project with
-# jax 0.10.1 and, on a GPU, its CUDA 12 plugin (jax[cuda12]), checks jax.devices() (a GPU run
-# stops if JAX sees no GPU), then runs benchmarks/gpu_throughput.py. Extra arguments go to it.
+# --cpu-small goes with either way of installing. A GPU run checks jax.devices() first and stops
+# if JAX sees no GPU. Every run prints the JAX it runs on (--offline: the machine's own, which
+# may not be the 0.10.1 that pyproject.toml pins; it says so). Extra arguments go to
+# benchmarks/gpu_throughput.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-mode=gpu
-if [[ "${1:-}" == "--cpu-small" ]]; then mode=cpu; shift; fi
-venv=${VENV:-.venv-gpu}
-jax_req='jax[cuda12]==0.10.1'
-[[ $mode == cpu ]] && jax_req='jax==0.10.1'
+mode=gpu offline="" download=""
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --cpu-small) mode=cpu; shift ;;
+    --offline) offline=${2:?"--offline needs the folder of wheels (made by --download)"}; shift 2 ;;
+    --download) download=${2:?"--download needs a folder to put the wheels in"}; shift 2 ;;
+    *) break ;;
+  esac
+done
 
-if ! "$venv/bin/python" -c 'import jax, sphjax; assert jax.__version__ == "0.10.1"' 2>/dev/null ||
-   { [[ $mode == gpu ]] && ! "$venv/bin/python" -c 'import jax_cuda12_plugin' 2>/dev/null; }; then
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install -q --upgrade pip
-  "$venv/bin/pip" install -q "$jax_req" -e .
+# What the project needs beside a machine's own JAX, numpy, h5py, matplotlib and absl-py:
+# jax-md (its space partitioning) and jraph (which jax_md.partition imports). Pure Python.
+OFFLINE_WHEELS=("jax-md==0.2.29" "jraph==0.0.6.dev0")
+
+if [[ -n $download ]]; then
+  mkdir -p "$download"
+  python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
+    --implementation cp --platform manylinux2014_x86_64 -d "$download" "${OFFLINE_WHEELS[@]}"
+  ls -l "$download"
+  exit 0
+fi
+
+if [[ -n $offline ]]; then
+  py=${PYTHON:-python3}
+  shopt -s nullglob
+  wheels=("$offline"/*.whl)
+  [[ ${#wheels[@]} -gt 0 ]] || { echo "gpu.sh: no wheels in $offline (make them with --download)" >&2; exit 2; }
+  site=$(mktemp -d)/site
+  "$py" -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$site" "${wheels[@]}"
+  export PYTHONPATH="$site:$PWD${PYTHONPATH:+:$PYTHONPATH}"
+  "$py" -c '
+import importlib.metadata as md
+import jax, jaxlib, sphjax.neighbors  # jax-md partitioning only (its __init__ needs flax, e3nn)
+v, jmd = jax.__version__, md.version("jax-md")
+print(f"jax {v}, jaxlib {jaxlib.__version__} (the machine\x27s own), jax-md {jmd}")
+if v != "0.10.1":
+    print(f"note: pyproject.toml pins jax 0.10.1; this run is on jax {v}")'
+else
+  venv=${VENV:-.venv-gpu}
+  jax_req='jax[cuda12]==0.10.1'
+  [[ $mode == cpu ]] && jax_req='jax==0.10.1'
+  if ! "$venv/bin/python" -c 'import jax, sphjax; assert jax.__version__ == "0.10.1"' 2>/dev/null ||
+     { [[ $mode == gpu ]] && ! "$venv/bin/python" -c 'import jax_cuda12_plugin' 2>/dev/null; }; then
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install -q --upgrade pip
+    "$venv/bin/pip" install -q "$jax_req" -e .
+  fi
+  py=$venv/bin/python
 fi
 
 if [[ $mode == cpu ]]; then
   export JAX_PLATFORMS=cpu
-  "$venv/bin/python" -c 'import jax; print("jax.devices():", jax.devices())'
-  exec "$venv/bin/python" benchmarks/gpu_throughput.py --cpu-small "$@"
+  "$py" -c 'import jax; print("jax.devices():", jax.devices())'
+  exec "$py" benchmarks/gpu_throughput.py --cpu-small "$@"
 fi
-"$venv/bin/python" -c '
+"$py" -c '
 import jax
 devs = jax.devices()
 print("jax.devices():", devs)
 if jax.default_backend() != "gpu":
     raise SystemExit("JAX sees no GPU (backend %r): check the NVIDIA driver (nvidia-smi) and "
-                     "that jax[cuda12]==0.10.1 installed its plugin" % jax.default_backend())
+                     "that JAX has its CUDA plugin" % jax.default_backend())
 '
-exec "$venv/bin/python" benchmarks/gpu_throughput.py "$@"
+exec "$py" benchmarks/gpu_throughput.py "$@"

@@ -38,10 +38,25 @@ def host_syncs(fn, *args) -> list[str]:
         for eqn in jaxpr.eqns:
             if any(p in eqn.primitive.name for p in HOST_SYNC):
                 found.append(eqn.primitive.name)
-            for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+            for sub in _inner_jaxprs(eqn.params):
                 walk(sub)
 
     walk(jax.make_jaxpr(fn)(*args).jaxpr)
+    return found
+
+
+def _inner_jaxprs(params) -> list:
+    """The jaxprs inside an equation's params (a scan's body, a cond's branches); by hand where
+    this JAX has no jax.extend.core.jaxprs_in_params (a GPU machine's JAX may be another)."""
+    find = getattr(getattr(jax.extend, "core", None), "jaxprs_in_params", None)
+    if find is not None:
+        return list(find(params))
+    found = []
+    for v in params.values():
+        for x in v if isinstance(v, (tuple, list)) else (v,):
+            inner = getattr(x, "jaxpr", x)
+            if hasattr(inner, "eqns"):
+                found.append(inner)
     return found
 
 
@@ -54,12 +69,13 @@ def forward(n: float, steps: int) -> dict:
     step = make_step(scene, particles)
     state = rollout.initial_state(scene, particles)
     nbrs = neighbor_search(scene).allocate(state.position)
+    state = step.prime(state, params, nbrs, fresh=True)  # a one-evaluation scheme's first rates
     chunk = rollout.make_chunk(step, steps)
     syncs = host_syncs(chunk, state, params, nbrs)
     if syncs:
         raise SystemExit(f"the forward chunk syncs to the host: {syncs}")
     first, t = time_call(chunk, state, params, nbrs)
-    _, new_nbrs, rep = chunk(state, params, nbrs)
+    _, new_nbrs, rep, _ = chunk(state, params, nbrs)
     mem = chunk.lower(state, params, nbrs).compile().memory_analysis()
     return dict(case="dam_break", mode="forward", n_fluid=scene.n_fluid, members=1,
                 steps=steps, dp=scene.dp, step_ms=1e3 * t / steps, compile_s=first - t,

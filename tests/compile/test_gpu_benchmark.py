@@ -1,0 +1,26 @@
+"""The GPU table's script runs (issue 12, item 6): benchmarks/gpu_throughput.py's three kinds
+of row (the forward dam-break chunk, value_and_grad, the lab-case ensemble) at a tiny size on
+the CPU, as `benchmarks/gpu.sh` would on a GPU. A GPU run gets one try in a short lease, so a
+change that breaks the script must fail here, not there."""
+import math
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "../../benchmarks"))
+import gpu_throughput as gt  # noqa: E402
+
+
+def test_forward_row_is_the_column_at_the_asked_size_without_overflow():
+    row = gt.forward(1000, 4)
+    # the 1 m x 2 m column at dp = sqrt(2 m^2 / N): N within a row or column of particles
+    assert abs(row["n_fluid"] - 1000) < 2 * math.sqrt(1000)
+    assert math.isclose(row["dp"], gt.dp_for(1000), rel_tol=1e-9)
+    assert not row["overflow"] and not row["unstable"]
+    assert row["particle_steps_per_s"] > 0 and row["steps"] == 4
+
+
+def test_gradient_and_ensemble_rows_run():
+    grad = gt.value_and_grad(1000, 3)
+    assert grad["mode"] == "value_and_grad" and grad["particle_steps_per_s"] > 0
+    ens = gt.lab_ensemble(2, 0.02, frames=2)
+    assert ens["members"] == 2 and ens["steps"] > 0 and ens["particle_steps_per_s"] > 0
