@@ -233,7 +233,9 @@ def main():
     for c in runners:
         s, f = summary.get(c), fronts.get(c, {})
         if not s:
-            print(f"| {c} | {versions.get(c, '-')} | - | - | - | - | failed: {errors.get(c, '?')[:80]} | - | - |")
+            why = ("not asked for (--codes)" if c not in wanted
+                   else "failed: " + errors.get(c, "?"))[:88]
+            print(f"| {c} | {versions.get(c, '-')} | - | - | - | - | {why} | - | - |")
             continue
         ratio = "1" if c == "sphjax" else (f"{s['ratio_fluid']:.2f} ({s['ratio_all']:.2f})"
                                            if "ratio_fluid" in s else "-")
