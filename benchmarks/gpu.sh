@@ -15,6 +15,7 @@
 # benchmarks/gpu_throughput.py.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+export PYTHONUNBUFFERED=1  # each row's JSON line out as it is measured, even if the run is cut off
 mode=gpu offline="" download=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
