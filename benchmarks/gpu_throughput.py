@@ -3,6 +3,7 @@
 value_and_grad at 1e5, and a 64-member lab-case ensemble. Run by benchmarks/gpu.sh.
 
     python benchmarks/gpu_throughput.py [--cpu-small] [--n 1e4 1e5 ...] [--steps 100]
+                                        [--budget-s S]
 
 --cpu-small: the same benchmark at N <= 2e4 and 8 members, so that it runs on a CPU.
 Forward: one compiled chunk (`rollout.make_chunk`, a lax.scan of --steps steps: no host sync
@@ -10,10 +11,13 @@ inside it, checked below on its jaxpr), the median of 3 calls after the compilin
 neighbour list must not overflow in it. value_and_grad: benchmarks/throughput.py's measure (the
 kinetic energy after the steps wrt alpha, checkpointed). Ensemble: `simulate_ensemble` (one
 host check per output frame), timed after its first, compiling, frame. Prints JSON lines, then
-the Markdown table; asserts nothing but the absence of host syncs.
+the Markdown table; asserts nothing but the absence of host syncs. A row that fails (out of
+memory, say) is listed with its error and the others still run; with --budget-s, no row starts
+after that many seconds (those left are listed as skipped).
 """
 import argparse
 import math
+import time
 
 import jax
 import jax.extend  # noqa: F401
@@ -120,6 +124,7 @@ def main():
     ap.add_argument("--grad-n", type=float)
     ap.add_argument("--members", type=int)
     ap.add_argument("--lab-dp", type=float)
+    ap.add_argument("--budget-s", type=float, help="start no row after this many seconds")
     a = ap.parse_args()
     small = dict(n=[5e3, 1e4, 2e4], steps=20, grad_n=5e3, members=8, lab_dp=0.02)
     full = dict(n=[1e4, 1e5, 1e6, 2e6, 4e6], steps=100, grad_n=1e5, members=64, lab_dp=0.007)
@@ -127,27 +132,60 @@ def main():
            for k, v in (small if a.cpu_small else full).items()}
     dev = jax.devices()[0]
     print(f"devices: {jax.devices()}  ({dev.platform}, {dev.device_kind}), jax {jax.__version__}")
-    rows = []
-    for n in cfg["n"]:
-        rows.append(forward(n, cfg["steps"]))
-        emit(rows[-1])
-    rows.append(value_and_grad(cfg["grad_n"], cfg["steps"]))
-    emit(rows[-1])
-    rows.append(lab_ensemble(cfg["members"], cfg["lab_dp"], frames=3))
-    emit(rows[-1])
+    todo = [(dict(case="dam_break", mode="forward", n=n), lambda n=n: forward(n, cfg["steps"]))
+            for n in cfg["n"]]
+    todo.append((dict(case="dam_break", mode="value_and_grad", n=cfg["grad_n"]),
+                 lambda: value_and_grad(cfg["grad_n"], cfg["steps"])))
+    todo.append((dict(case="lab_gate", mode="ensemble", members=cfg["members"], dp=cfg["lab_dp"]),
+                 lambda: lab_ensemble(cfg["members"], cfg["lab_dp"], frames=3)))
+    rows = measure_rows(todo, a.budget_s)
     print(f"\n{dev.device_kind} ({dev.platform}), float32; no host sync inside a forward chunk "
           f"(checked on its jaxpr)")
-    note = lambda r: ("OVERFLOW " if r.get("overflow") else "") + ("UNSTABLE" if r.get("unstable") else "")
     print_rows(rows, [("case", lambda r: r["case"]), ("mode", lambda r: r["mode"]),
-                      ("fluid particles", lambda r: f"{r['n_fluid']:,}"),
-                      ("members", lambda r: str(r["members"])), ("dp (m)", lambda r: f"{r['dp']:.3g}"),
-                      ("steps timed", lambda r: str(r["steps"])),
-                      ("ms / step", lambda r: f"{r['step_ms']:.3g}"),
-                      ("fluid particle-steps/s", lambda r: f"{r['particle_steps_per_s']:.3g}"),
-                      ("compile (s)", lambda r: f"{r['compile_s']:.1f}"),
-                      ("temp memory (MB)", lambda r: "-" if r["temp_MB"] is None else f"{r['temp_MB']:.0f}"),
-                      ("note", note)])
+                      ("fluid particles", lambda r: _fmt(r, "n_fluid", "{:,}")),
+                      ("members", lambda r: _fmt(r, "members", "{}")),
+                      ("dp (m)", lambda r: _fmt(r, "dp", "{:.3g}")),
+                      ("steps timed", lambda r: _fmt(r, "steps", "{}")),
+                      ("ms / step", lambda r: _fmt(r, "step_ms", "{:.3g}")),
+                      ("fluid particle-steps/s", lambda r: _fmt(r, "particle_steps_per_s", "{:.3g}")),
+                      ("compile (s)", lambda r: _fmt(r, "compile_s", "{:.1f}")),
+                      ("temp memory (MB)", lambda r: _fmt(r, "temp_MB", "{:.0f}")),
+                      ("row wall (s)", lambda r: _fmt(r, "wall_s", "{:.0f}")),
+                      ("note", _note)])
 
+
+def measure_rows(todo, budget_s=None) -> list[dict]:
+    """Each (what, measure) in turn, its row printed as soon as it is measured. A row that fails
+    (out of memory, an error of this JAX) is kept with its error and the next one runs; once
+    budget_s seconds have gone, the rows left are listed as skipped (a lease has its limit)."""
+    rows, t0 = [], time.perf_counter()
+    for what, measure in todo:
+        if budget_s is not None and time.perf_counter() - t0 > budget_s:
+            rows.append(dict(what, skipped=f"over the {budget_s:g} s budget"))
+        else:
+            t1 = time.perf_counter()
+            try:
+                row = measure()
+            except Exception as ex:  # noqa: BLE001 - the table goes on; the error is its note
+                row = dict(what, error=f"{type(ex).__name__}: {ex}".splitlines()[0][:200])
+            row["wall_s"] = time.perf_counter() - t1
+            rows.append(row)
+        emit(rows[-1])
+    return rows
+
+
+def _fmt(row, key, spec):
+    value = row.get(key)
+    if key == "n_fluid" and value is None and "n" in row:
+        return f"~{row['n']:,.0f}"
+    return "-" if value is None else spec.format(value)
+
+
+def _note(row):
+    return " ".join(x for x in ("OVERFLOW" if row.get("overflow") else "",
+                                "UNSTABLE" if row.get("unstable") else "",
+                                f"failed: {row['error']}" if "error" in row else "",
+                                f"skipped: {row['skipped']}" if "skipped" in row else "") if x)
 
 if __name__ == "__main__":
     main()

@@ -24,3 +24,19 @@ def test_gradient_and_ensemble_rows_run():
     assert grad["mode"] == "value_and_grad" and grad["particle_steps_per_s"] > 0
     ens = gt.lab_ensemble(2, 0.02, frames=2)
     assert ens["members"] == 2 and ens["steps"] > 0 and ens["particle_steps_per_s"] > 0
+
+
+def test_a_failing_row_is_listed_and_the_next_still_runs():
+    def out_of_memory():
+        raise RuntimeError("RESOURCE_EXHAUSTED: out of memory\nsecond line")
+
+    rows = gt.measure_rows([(dict(case="a", mode="forward", n=4e6), out_of_memory),
+                            (dict(case="b", mode="forward", n=1e4), lambda: dict(case="b", x=1))])
+    assert rows[0]["error"] == "RuntimeError: RESOURCE_EXHAUSTED: out of memory"
+    assert "failed: RuntimeError" in gt._note(rows[0]) and gt._fmt(rows[0], "n_fluid", "{}") == "~4,000,000"
+    assert rows[1]["x"] == 1 and "error" not in rows[1]
+    # past the budget, the rows left are listed as skipped, not run
+    ran = []
+    rows = gt.measure_rows([(dict(case="c", mode="forward"), lambda: ran.append(1) or {})] * 2,
+                           budget_s=-1.0)
+    assert ran == [] and all("skipped" in r for r in rows)
