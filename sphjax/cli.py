@@ -41,10 +41,11 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
                                    **probes.recorder(cfg, particles, dt=scene.dt,
                                                      write=writer.write_probes))
     except rollout.Unstable as e:
-        writer.close(status=str(e))
+        writer.close(status=str(e), exclusions=e.exclusions)
         n = len(writer.times)
-        print(f"\nerror: {e}. The {n} frame(s) written so far are kept in {out / 'run.h5'}",
-              file=sys.stderr)
+        kept = f" and the {len(e.exclusions)} exclusion(s) (/exclusions)" if e.exclusions else ""
+        print(f"\nerror: {e}. The {n} frame(s) written so far{kept} are kept in "
+              f"{out / 'run.h5'}", file=sys.stderr)
         plot_dir(out, cfg)
         raise SystemExit(3)
     writer.close(exclusions=summary["exclusions"])

@@ -207,7 +207,9 @@ def make_probes(cfg, particles):
             pts = jnp.asarray([[s["x"], s["y"]] for s in by_kind[kind]], dtype)
             hs = jnp.asarray([[reading_h(s, h)] for s in by_kind[kind]], dtype)  # (P, 1)
             eps = EPS_SUPPORT * kernels.alpha_d(hs) * dp * dp
-            w = shepard(shepard_weights(pts, pos, vol, hs), eps)
+            # an excluded particle (parked 3h above the tank) weighs nothing, whatever the support
+            weight = vol if state.active is None else jnp.where(state.active[:nf], vol, 0.0)
+            w = shepard(shepard_weights(pts, pos, weight, hs), eps)
             if kind == "pressure":
                 p = eos.pressure(rho, rho0, params.c0)   # (Nf,), carried to each sensor's y:
                 lift = pos[None, :, 1] - pts[:, 1:2]    # (P, Nf) y_j - y, m

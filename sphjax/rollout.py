@@ -24,7 +24,10 @@ SAVE_NEIGHBORS = jax.checkpoint_policies.save_only_these_names(NEIGHBORS)
 
 
 class Unstable(RuntimeError):
-    """The run left the stable regime; the message names step, time, particle and the fix."""
+    """The run left the stable regime; the message names step, time, particle and the fix.
+    exclusions: the particles excluded before it stopped (`simulate`'s records; none when
+    exclusion is off)."""
+    exclusions = ()
 
 
 def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpoint=False):
@@ -228,7 +231,7 @@ def _record_exclusions(scene, particles, excluded, records, frame, bad_step, str
     if len(records) > limit:
         first = next(r for r in records if r["particle"] == int(np.nanargmin(ex["time"])))
         step_no = (frame - 1) * scene.steps_per_frame + bad_step + 1
-        raise Unstable(
+        stop = Unstable(
             f"unstable at step {step_no} (t = {step_no * scene.dt:.5f} s): particle "
             f"{first['particle']} ({first['phase']}) at x = {first['x']:.4g} m, y = "
             f"{first['y']:.4g} m has |v| = {first['speed']:.4g} m/s, rho/rho0 = "
@@ -236,6 +239,8 @@ def _record_exclusions(scene, particles, excluded, records, frame, bad_step, str
             f"more than stop_after_excluded = {scene.stop_after_excluded:g} of {scene.n_fluid}; "
             f"lower `cfl` "
             f"(now {scene.cfl}) or dp, or raise `c0`/`alpha`")
+        stop.exclusions = list(records)
+        raise stop
 
 
 def _progress(scene, k, run_s, t_start, stream, *, excluded=0):

@@ -50,3 +50,28 @@ def test_an_injected_bad_particle_is_excluded_and_the_run_completes(tmp_path, mo
     assert np.isfinite(float(observe.front(pos, cfg["dp"])))
     assert float(observe.front(pos, cfg["dp"])) <= 0.5 + cfg["dp"]
     assert np.delete(pos, INJECTED, 0)[:, 1].max() < 0.5
+
+
+def test_a_run_stopped_by_too_many_exclusions_keeps_them_in_run_h5(tmp_path, monkeypatch, capsys):
+    """More than stop_after_excluded of the fluid lost: the run stops (exit 3) with its frames,
+    and run.h5 /exclusions lists the particles taken out before it stopped."""
+    import pytest
+
+    cfg = case.load("still_tank", ["dp=0.05", "t_end=0.2", "output_interval=0.05",
+                                   "stop_after_excluded=1e-6"])  # the first exclusion is one too many
+    build = case.build
+
+    def bad_build(c):
+        scene, particles, params = build(c)
+        return scene, _with_bad_particle(particles, c["c0"]), params
+
+    monkeypatch.setattr(case, "build", bad_build)
+    with pytest.raises(SystemExit) as stop:
+        run_case(cfg, tmp_path, progress=False)
+    assert stop.value.code == 3
+    assert "the 1 exclusion(s) (/exclusions) are kept" in capsys.readouterr().err
+    with h5py.File(tmp_path / "run.h5") as f:
+        assert f.attrs["status"].startswith("unstable at step")
+        table = f["exclusions"][()]
+        assert table.shape == (1, 6) and int(table[0, 0]) == INJECTED
+        assert f["time"].shape[0] >= 1

@@ -165,3 +165,25 @@ def test_duplicate_name_and_bad_interval():
         _cfg([], probe_interval=-1)
     with pytest.raises(case.CaseError, match=r"^probes = 3: expected \[\[probes\]\] tables$"):
         _cfg(3)
+
+
+def test_point_probes_ignore_an_excluded_particle_in_their_support():
+    """A parked (excluded) particle next to a wide sensor changes none of its readings."""
+    cfg = _cfg([dict(name="p_top", kind="pressure", x=0.25, y=0.5, radius=0.2),
+                dict(name="v_top", kind="velocity", x=0.25, y=0.5, radius=0.2)],
+               "dp=0.05", "stop_after_excluded=0.1")
+    scene, particles, params = case.build(cfg)
+    sample = probes.make_probes(cfg, particles)
+    state = rollout.initial_state(scene, particles)
+    assert state.active is not None
+    before = sample(state, params)
+    i = 0  # parked right at the sensors, moving fast, at twice rho0: read if not masked
+    state = state.replace(position=state.position.at[i].set(jnp.array([0.25, 0.52])),
+                          velocity=state.velocity.at[i].set(jnp.array([5.0, 5.0])),
+                          density=state.density.at[i].multiply(2.0),
+                          active=state.active.at[i].set(False))
+    after = sample(state, params)
+    # particle 0 left its place in the tank: the readings change by at most its own share
+    # there; nothing from the parked copy (|v| 5 m/s, 2 rho0 would move them by far more)
+    assert abs(float(after["p_top"]) - float(before["p_top"])) < 0.05 * RHO * G * 0.2
+    assert float(jnp.max(jnp.abs(after["v_top"]))) < 1e-3
