@@ -43,7 +43,9 @@ def add_parser(sub):
     c.add_argument("--landscape-factor", type=float, default=3.0,
                    help="the grid spans fitted/F .. fitted*F (log-spaced)")
     c.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI",
-                   help="box for one fitted parameter (default: [value / 100, 100 value])")
+                   help="box for one fitted parameter (default: per law, calibrate/defaults.py "
+                        "bounds_for: a flow index [0.5, 1.5], a viscosity 10x either side of "
+                        "the start and below half the cap, anything else 100x)")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     c.add_argument("--out", default=None)
     c.set_defaults(func=main)

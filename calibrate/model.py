@@ -45,7 +45,8 @@ class ForwardModel:
                  window: float | None = None, probe_specs=(), probe_sample=None):
         """window: cut the gradient every `window` seconds (truncated backpropagation: each
         window's observations are differentiated through that window only), for long,
-        chaotic rollouts whose full-horizon gradients explode (DESIGN.md).
+        chaotic rollouts whose full-horizon gradients explode (notebooks/calibration.ipynb: a
+        collapse's exact derivative parts from its finite difference as the horizon grows).
         probe_specs, probe_sample: the case's [[probes]] (cfg["probes"]) and their
         `sphjax.probes.make_probes` sample function, for `probe:<column>` observations."""
         self.scene, self.particles, self.obs = scene, particles, obs
