@@ -116,8 +116,11 @@ def describe_bad(scene, particles, state: State, index: int, step_no: int, t: fl
     v = np.asarray(state.velocity[i])
     rho = float(state.density[i])
     phase = Phase(int(particles.phase[i])).name.lower()
+    (length, height), half = scene.tank, 0.5 * scene.dp
+    inside = -half < p[0] < length + half and -half < p[1] < height  # step._bad's test
+    left = "" if inside or not np.all(np.isfinite(p)) else "has left the tank and "
     return (f"unstable at step {step_no} (t = {t:.5f} s): particle {i} ({phase}) at "
-            f"x = {p[0]:.4g} m, y = {p[1]:.4g} m has |v| = {np.linalg.norm(v):.4g} m/s, "
+            f"x = {p[0]:.4g} m, y = {p[1]:.4g} m {left}has |v| = {np.linalg.norm(v):.4g} m/s, "
             f"rho/rho0 = {rho / particles.rho0[i]:.4g}; lower `cfl` (now {scene.cfl}) or dp, "
             f"or raise `c0`/`alpha`")
 

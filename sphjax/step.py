@@ -180,8 +180,8 @@ def make_step(scene, particles, *, axis_name=None):
     is excluded (parked, masked out) instead of stopping the run.
 
     diag: dt_bound () the stable step of eq. 19-21; bad () bool, some active fluid particle is
-    non-finite, faster than c0, or its density left [0.5, 1.5] rho0 (excluding: or left the
-    tank; it is then excluded and the run goes on); first_bad () its index. Excluding, also
+    non-finite, faster than c0, its density left [0.5, 1.5] rho0, or it left the tank (excluding:
+    it is then excluded and the run goes on); first_bad () its index. Excluding, also
     newly_excluded (Nf,) bool and excluded_where, a dict of (Nf,) arrays x, y, speed, rho_ratio
     at the moment of exclusion (before parking).
     """
@@ -205,7 +205,7 @@ def make_step(scene, particles, *, axis_name=None):
             (y, aux), k = integrate.predictor_corrector(f, y, state.time, dt), None
         pos_f, vel_f, rho_f = y
         bad = _bad(pos_f, vel_f, rho_f / rho0_f, params.c0,
-                   tank=scene.tank if active is not None else None, dp=scene.dp)
+                   tank=scene.tank, dp=scene.dp)
         if active is not None:
             bad = bad & active[:nf]  # newly excluded this step
             where = dict(x=pos_f[:, 0], y=pos_f[:, 1], speed=jnp.linalg.norm(vel_f, axis=-1),

@@ -75,3 +75,26 @@ def test_a_run_stopped_by_too_many_exclusions_keeps_them_in_run_h5(tmp_path, mon
         table = f["exclusions"][()]
         assert table.shape == (1, 6) and int(table[0, 0]) == INJECTED
         assert f["time"].shape[0] >= 1
+
+
+def test_strict_mode_stops_a_particle_that_left_the_tank(tmp_path, monkeypatch, capsys):
+    """stop_after_excluded = 0 (the rule of calibration and ensembles too): a particle outside
+    the tank stops the run with its name and place, as a non-finite one does."""
+    import pytest
+
+    cfg = case.load("still_tank", ["dp=0.05", "t_end=0.1", "stop_after_excluded=0"])
+    build = case.build
+
+    def outside(c):
+        scene, particles, params = build(c)
+        pos = particles.position.copy()
+        pos[INJECTED] = [-0.3, 0.2]  # beyond the left wall, at rest: only the tank test sees it
+        return scene, dataclasses.replace(particles, position=pos), params
+
+    monkeypatch.setattr(case, "build", outside)
+    with pytest.raises(SystemExit) as stop:
+        run_case(cfg, tmp_path, progress=False)
+    assert stop.value.code == 3
+    err = capsys.readouterr().err
+    assert f"particle {INJECTED} (water) at x = -0.3 m" in err  # it fell a little in one step
+    assert "m has left the tank and has |v|" in err
