@@ -178,7 +178,8 @@ def main():
                 *a.set]
         out = out_dir(tag, diff, integ)
         rec = sphjax_run(case_name, sets, out, a.reuse)
-        return base_row(case_name, dp, diff, integ, rec), read(out, rec)
+        ran = float(next(x.split("=", 1)[1] for x in reversed(sets) if x.startswith("dp=")))
+        return base_row(case_name, ran, diff, integ, rec), read(out, rec)  # the dp it ran (--set)
 
     def add(row, text):
         row["results"] = text
@@ -189,7 +190,7 @@ def main():
         for diff, integ in combos(a.integrators):
             row, run = go("still_tank", 0.02, diff, integ, ["t_end=2.0", "output_interval=0.01"], "still")
             if run is not None and len(run["time"]) > 1:
-                row.update(still_tank_figures(run, depth=0.5, length=0.5, dp=0.02))
+                row.update(still_tank_figures(run, depth=0.5, length=0.5, dp=row["dp"]))
                 add(row, f"p noise {row['p_noise_Pa']:.0f} Pa ({row['p_noise_below_top2_Pa']:.0f} without "
                          f"top 2 rows); floor {100 * row['floor_error']:+.2f} %, walls "
                          f"{100 * row['wall_error']:+.2f} %")
