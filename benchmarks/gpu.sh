@@ -14,24 +14,27 @@
 # may not be the 0.10.1 that pyproject.toml pins; it says so). Extra arguments go to
 # benchmarks/gpu_throughput.py.
 set -euo pipefail
-cd "$(dirname "$0")/.."
 export PYTHONUNBUFFERED=1  # each row's JSON line out as it is measured, even if the run is cut off
+folder() {  # the folder argument of option $1, absolute (read from where the script was called)
+  [[ -n ${2:-} && ${2:0:2} != -- ]] || { echo "gpu.sh: $1 needs a folder" >&2; exit 2; }
+  mkdir -p "$2" && (cd "$2" && pwd)
+}
 mode=gpu offline="" download=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --cpu-small) mode=cpu; shift ;;
-    --offline) offline=${2:?"--offline needs the folder of wheels (made by --download)"}; shift 2 ;;
-    --download) download=${2:?"--download needs a folder to put the wheels in"}; shift 2 ;;
+    --offline) offline=$(folder "$1" "${2:-}"); shift 2 ;;
+    --download) download=$(folder "$1" "${2:-}"); shift 2 ;;
     *) break ;;
   esac
 done
+cd "$(dirname "$0")/.."
 
 # What the project needs beside a machine's own JAX, numpy, h5py, matplotlib and absl-py:
 # jax-md (its space partitioning) and jraph (which jax_md.partition imports). Pure Python.
 OFFLINE_WHEELS=("jax-md==0.2.29" "jraph==0.0.6.dev0")
 
 if [[ -n $download ]]; then
-  mkdir -p "$download"
   python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
     --implementation cp --platform manylinux2014_x86_64 -d "$download" "${OFFLINE_WHEELS[@]}"
   ls -l "$download"
@@ -40,11 +43,11 @@ fi
 
 if [[ -n $offline ]]; then
   py=${PYTHON:-python3}
-  shopt -s nullglob
-  wheels=("$offline"/*.whl)
-  [[ ${#wheels[@]} -gt 0 ]] || { echo "gpu.sh: no wheels in $offline (make them with --download)" >&2; exit 2; }
-  site=$(mktemp -d)/site
-  "$py" -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$site" "${wheels[@]}"
+  site=$offline/site  # beside the wheels (ignored by git with them), emptied on each run
+  rm -rf "$site"
+  "$py" -m pip install -q --no-index --find-links "$offline" --no-deps --no-compile \
+    --no-cache-dir --target "$site" "${OFFLINE_WHEELS[@]}" ||
+    { echo "gpu.sh: the wheels ${OFFLINE_WHEELS[*]} are not all in $offline (make them with --download)" >&2; exit 2; }
   export PYTHONPATH="$site:$PWD${PYTHONPATH:+:$PYTHONPATH}"
   "$py" -c '
 import importlib.metadata as md

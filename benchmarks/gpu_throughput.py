@@ -18,6 +18,7 @@ after that many seconds (those left are listed as skipped).
 import argparse
 import math
 import time
+import traceback
 
 import jax
 import jax.extend  # noqa: F401
@@ -25,7 +26,7 @@ import numpy as np
 from _common import emit, print_rows, time_call
 
 COLUMN_AREA = 2.0  # m^2, the dam_break case's water column
-HOST_SYNC = ("callback", "outfeed", "infeed")  # primitives that would stop the device
+HOST_SYNC = ("callback", "outfeed", "infeed", "debug_print")  # primitives that would stop the device
 
 
 def dp_for(n: float) -> float:
@@ -34,7 +35,7 @@ def dp_for(n: float) -> float:
 
 
 def host_syncs(fn, *args) -> list[str]:
-    """Host-syncing primitives (callbacks, in/outfeed) anywhere in the jaxpr of fn(*args),
+    """Host-syncing primitives (callbacks, debug prints, in/outfeed) anywhere in the jaxpr of fn(*args),
     inner jaxprs (scan, cond, jit) included; empty: none."""
     found = []
 
@@ -73,7 +74,8 @@ def forward(n: float, steps: int) -> dict:
     step = make_step(scene, particles)
     state = rollout.initial_state(scene, particles)
     nbrs = neighbor_search(scene).allocate(state.position)
-    state = step.prime(state, params, nbrs, fresh=True)  # a one-evaluation scheme's first rates
+    # a one-evaluation scheme's first rates, compiled (eagerly, a GPU compiles op by op)
+    state = jax.jit(step.prime, static_argnames="fresh")(state, params, nbrs, fresh=True)
     chunk = rollout.make_chunk(step, steps)
     syncs = host_syncs(chunk, state, params, nbrs)
     if syncs:
@@ -167,6 +169,7 @@ def measure_rows(todo, budget_s=None) -> list[dict]:
             try:
                 row = measure()
             except Exception as ex:  # noqa: BLE001 - the table goes on; the error is its note
+                traceback.print_exc()  # the whole of it in the log: a lease gets one try
                 row = dict(what, error=f"{type(ex).__name__}: {ex}".splitlines()[0][:200])
             row["wall_s"] = time.perf_counter() - t1
             rows.append(row)

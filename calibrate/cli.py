@@ -45,7 +45,8 @@ def add_parser(sub):
     c.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI",
                    help="box for one fitted parameter (default: per law, calibrate/defaults.py "
                         "bounds_for: a flow index [0.5, 1.5], a viscosity 10x either side of "
-                        "the start and below half the cap, anything else 100x)")
+                        "the start and below half the cap (at least 2x the start), anything "
+                        "else 100x)")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     c.add_argument("--out", default=None)
     c.set_defaults(func=main)

@@ -384,11 +384,13 @@ def build(cfg):
     dt_acoustic = integrate.step_bound(
         h, max_accel=cfg["gravity"] or 1.0, max_c=cfg["c0"], max_m=0.0, min_rho_over_mu=math.inf,
         alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
-    if dt_max < max(MIN_DT, dt_acoustic / MAX_VISCOUS_SLOWDOWN):
-        cap = cfg["sediment.mu_max"] * dt_max / (dt_acoustic / MAX_VISCOUS_SLOWDOWN)
+    floor = max(MIN_DT, dt_acoustic / MAX_VISCOUS_SLOWDOWN)
+    if dt_max < floor:
+        cap = cfg["sediment.mu_max"] * dt_max / floor  # dt_max ~ 1 / mu_max
+        below = (f"below the {MIN_DT:g} s floor of an explicit run" if floor == MIN_DT else
+                 f"over {MAX_VISCOUS_SLOWDOWN:g}x below the acoustic step {dt_acoustic:.2g} s")
         raise CaseError(f"sediment.mu_max = {cfg['sediment.mu_max']:g}: the viscous limit "
-                        f"0.125 h^2 rho / mu_max gives dt = {dt_max:.2g} s, over "
-                        f"{MAX_VISCOUS_SLOWDOWN:g}x below the acoustic step {dt_acoustic:.2g} s; "
+                        f"0.125 h^2 rho / mu_max gives dt = {dt_max:.2g} s, {below}; "
                         f"use mu_max <= {cap:.3g} Pa s at this dp, or raise dp")
     # dt is fixed (the scan has static lengths): a fraction dt_margin of the bound at t = 0, so
     # that it stays under the run's own bound, which falls as particles compress (c rises) and

@@ -201,9 +201,9 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
         if (bad >= 0).any():
             b = int(np.argmax(bad >= 0))
             step_no = (k - 1) * scene.steps_per_frame + int(bad[b]) + 1
-            member = jax.tree.map(lambda x: x[b], to_host(new))
             raise Unstable(f"member {b}: " + describe_bad(
-                scene, particles, member, int(rep["first_bad"][b]), step_no, step_no * scene.dt))
+                scene, particles, int(rep["first_bad"][b]), step_no, step_no * scene.dt,
+                rep["bad_at"][b]))
         states, nbrs = new, new_nbrs
         if on_frame:
             on_frame(k, _rows(to_host(states), n_b))

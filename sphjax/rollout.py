@@ -33,7 +33,8 @@ class Unstable(RuntimeError):
 def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpoint=False):
     """Run `n_steps` steps with lax.scan. Returns ((state, nbrs, report), observations).
 
-    report: min_dt_bound (), first_bad_step () int (-1: none), first_bad (): particle index.
+    report: min_dt_bound (), first_bad_step () int (-1: none), first_bad (): particle index,
+    bad_at (4,): its x, y, |v| and density right after that step (the scan runs on past it).
     With exclusion on (state.active set), a bad particle is excluded, not fatal: first_bad_step
     is then the first exclusion, and report["excluded"] holds, per fluid particle, the time
     (inf: not excluded in these steps), x, y, |v| and rho/rho0 at its exclusion.
@@ -54,6 +55,7 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
             min_dt_bound=jnp.minimum(rep["min_dt_bound"], diag["dt_bound"]),
             first_bad_step=jnp.where(newly, k, rep["first_bad_step"]),
             first_bad=jnp.where(newly, diag["first_bad"], rep["first_bad"]),
+            bad_at=jnp.where(newly, _where(st, diag["first_bad"]), rep["bad_at"]),
         )
         if "excluded" in rep:  # (Nf,) from the step, padded to the N rows of the report
             pad = lambda a: jnp.pad(a, (0, rep["excluded"]["time"].shape[0] - a.shape[0]))
@@ -67,7 +69,8 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
 
     dtype = state.density.dtype
     rep0 = dict(min_dt_bound=jnp.asarray(jnp.inf, dtype),
-                first_bad_step=jnp.asarray(-1, jnp.int32), first_bad=jnp.asarray(0, jnp.int32))
+                first_bad_step=jnp.asarray(-1, jnp.int32), first_bad=jnp.asarray(0, jnp.int32),
+                bad_at=jnp.zeros(4, dtype))
     if state.active is not None:
         n = state.active.shape[0]
         rep0["excluded"] = {key: jnp.full((n,), jnp.inf if key == "time" else jnp.nan, dtype)
@@ -110,17 +113,24 @@ def initial_state(scene, particles) -> State:
                  time=jnp.asarray(0.0, dt), active=active)
 
 
-def describe_bad(scene, particles, state: State, index: int, step_no: int, t: float) -> str:
+def _where(state: State, i):
+    """(4,): particle i's x, y, |v| and density."""
+    return jnp.stack([state.position[i, 0], state.position[i, 1],
+                      jnp.linalg.norm(state.velocity[i]), state.density[i]])
+
+
+def describe_bad(scene, particles, index: int, step_no: int, t: float, at) -> str:
+    """The message of a bad particle: `index`, flagged at step `step_no` (time t), at = its
+    report's bad_at (x, y, |v|, density right after that step)."""
     i = int(index)
-    p = np.asarray(state.position[i])
-    v = np.asarray(state.velocity[i])
-    rho = float(state.density[i])
+    x, y, speed, rho = (float(a) for a in np.asarray(at))
+    p = np.array([x, y])
     phase = Phase(int(particles.phase[i])).name.lower()
     (length, height), half = scene.tank, 0.5 * scene.dp
     inside = -half < p[0] < length + half and -half < p[1] < height  # step._bad's test
     left = "" if inside or not np.all(np.isfinite(p)) else "has left the tank and "
     return (f"unstable at step {step_no} (t = {t:.5f} s): particle {i} ({phase}) at "
-            f"x = {p[0]:.4g} m, y = {p[1]:.4g} m {left}has |v| = {np.linalg.norm(v):.4g} m/s, "
+            f"x = {x:.4g} m, y = {y:.4g} m {left}has |v| = {speed:.4g} m/s, "
             f"rho/rho0 = {rho / particles.rho0[i]:.4g}; lower `cfl` (now {scene.cfl}) or dp, "
             f"or raise `c0`/`alpha`")
 
@@ -187,8 +197,8 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             if on_probes:  # the steps before the bad one are kept
                 _hand_probes(on_probes, scene, k, samples, bad_step)
             step_no = (k - 1) * scene.steps_per_frame + bad_step + 1
-            raise Unstable(describe_bad(scene, particles, new, int(rep["first_bad"]), step_no,
-                                        step_no * scene.dt))
+            raise Unstable(describe_bad(scene, particles, int(rep["first_bad"]), step_no,
+                                        step_no * scene.dt, rep["bad_at"]))
         if bad_step >= 0:
             try:
                 _record_exclusions(scene, particles, rep["excluded"], exclusions, k, bad_step,

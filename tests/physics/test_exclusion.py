@@ -79,16 +79,19 @@ def test_a_run_stopped_by_too_many_exclusions_keeps_them_in_run_h5(tmp_path, mon
 
 def test_strict_mode_stops_a_particle_that_left_the_tank(tmp_path, monkeypatch, capsys):
     """stop_after_excluded = 0 (the rule of calibration and ensembles too): a particle outside
-    the tank stops the run with its name and place, as a non-finite one does."""
+    the tank stops the run with its name and its place at the bad step, as a non-finite one
+    does. Here it starts at rest 1 cm over the open top: it is flagged at the first step and
+    falls back in before the chunk ends, so the message must come from that step."""
     import pytest
 
     cfg = case.load("still_tank", ["dp=0.05", "t_end=0.1", "stop_after_excluded=0"])
+    top = cfg["tank.height"]
     build = case.build
 
     def outside(c):
         scene, particles, params = build(c)
         pos = particles.position.copy()
-        pos[INJECTED] = [-0.3, 0.2]  # beyond the left wall, at rest: only the tank test sees it
+        pos[INJECTED] = [0.25, top + 0.01]  # over the top, at rest: only the tank test sees it
         return scene, dataclasses.replace(particles, position=pos), params
 
     monkeypatch.setattr(case, "build", outside)
@@ -96,5 +99,7 @@ def test_strict_mode_stops_a_particle_that_left_the_tank(tmp_path, monkeypatch, 
         run_case(cfg, tmp_path, progress=False)
     assert stop.value.code == 3
     err = capsys.readouterr().err
-    assert f"particle {INJECTED} (water) at x = -0.3 m" in err  # it fell a little in one step
+    assert "unstable at step 1 " in err and f"particle {INJECTED} (water) at x = 0.25 m" in err
+    y = float(err.split(" m, y = ")[1].split(" m ")[0])
+    assert top < y <= top + 0.01  # where it was at step 1 (by the chunk's end it fell back in)
     assert "m has left the tank and has |v|" in err
