@@ -13,7 +13,8 @@ kinetic energy after the steps wrt alpha, checkpointed). Ensemble: `simulate_ens
 host check per output frame), timed after its first, compiling, frame. Prints JSON lines, then
 the Markdown table; asserts nothing but the absence of host syncs. A row that fails (out of
 memory, say) is listed with its error and the others still run; with --budget-s, no row starts
-after that many seconds (those left are listed as skipped).
+after that many seconds (those left are listed as skipped). The forward rows above 1e6
+particles run last.
 """
 import argparse
 import math
@@ -26,7 +27,8 @@ import numpy as np
 from _common import emit, print_rows, time_call
 
 COLUMN_AREA = 2.0  # m^2, the dam_break case's water column
-HOST_SYNC = ("callback", "outfeed", "infeed", "debug_print")  # primitives that would stop the device
+HOST_SYNC = ("callback", "outfeed", "infeed", "debug_print")
+LARGE_N = 1e6  # forward rows above this run after the others  # primitives that would stop the device
 
 
 def dp_for(n: float) -> float:
@@ -134,12 +136,16 @@ def main():
            for k, v in (small if a.cpu_small else full).items()}
     dev = jax.devices()[0]
     print(f"devices: {jax.devices()}  ({dev.platform}, {dev.device_kind}), jax {jax.__version__}")
-    todo = [(dict(case="dam_break", mode="forward", n=n), lambda n=n: forward(n, cfg["steps"]))
-            for n in cfg["n"]]
+    fwd = lambda n: (dict(case="dam_break", mode="forward", n=n),  # noqa: E731
+                     lambda: forward(n, cfg["steps"]))
+    # the forward rows above 1e6 particles last: a process-level abort there (the host's memory,
+    # an XLA check) then costs no other row
+    todo = [fwd(n) for n in cfg["n"] if n <= LARGE_N]
     todo.append((dict(case="dam_break", mode="value_and_grad", n=cfg["grad_n"]),
                  lambda: value_and_grad(cfg["grad_n"], cfg["steps"])))
     todo.append((dict(case="lab_gate", mode="ensemble", members=cfg["members"], dp=cfg["lab_dp"]),
                  lambda: lab_ensemble(cfg["members"], cfg["lab_dp"], frames=3)))
+    todo += [fwd(n) for n in cfg["n"] if n > LARGE_N]
     rows = measure_rows(todo, a.budget_s)
     print(f"\n{dev.device_kind} ({dev.platform}), float32; no host sync inside a forward chunk "
           f"(checked on its jaxpr)")
