@@ -10,25 +10,11 @@ table; asserts nothing.
 """
 import argparse
 import json
-import re
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from sphjax import io, observe, plot
-
-
-def tank_length(run) -> float:
-    """The tank's length, m: its tank.length override, else the run's case text (a root
-    attribute), else the outermost particle's x."""
-    m = re.search(r"tank\.length=([0-9.eE+-]+)", run["attrs"].get("overrides", ""))
-    if m:
-        return float(m.group(1))
-    text = run["attrs"].get("case", "")
-    if text:
-        return float(tomllib.loads(text)["tank"]["length"])
-    return float(np.nanmax(run["position"][0][:, 0]))  # no case text: the outermost particle
+from sphjax import case, io, observe, plot
 
 
 def profiles(run, t, x, width, length):
@@ -50,7 +36,7 @@ def main():
     ap.add_argument("--width", type=float, default=0.03, help="the column integral's bump, m")
     a = ap.parse_args()
     runs = [io.read_run(Path(r) / "run.h5") for r in a.runs]
-    length = tank_length(runs[0])
+    length = case.of_run(runs[0]["attrs"])["tank.length"]
     x = np.arange(0.05, length - 0.04, 0.05)
     for r, d in zip(a.runs, runs):
         s = json.loads((Path(r) / "summary.json").read_text())

@@ -22,13 +22,12 @@ import time
 import traceback
 
 import jax
-import jax.extend  # noqa: F401
 import numpy as np
 from _common import emit, print_rows, time_call
 
 COLUMN_AREA = 2.0  # m^2, the dam_break case's water column
-HOST_SYNC = ("callback", "outfeed", "infeed", "debug_print")
-LARGE_N = 1e6  # forward rows above this run after the others  # primitives that would stop the device
+HOST_SYNC = ("callback", "outfeed", "infeed", "debug_print")  # primitives that stop the device
+LARGE_N = 1e6  # forward rows above this run after the others
 
 
 def dp_for(n: float) -> float:
@@ -53,11 +52,9 @@ def host_syncs(fn, *args) -> list[str]:
 
 
 def _inner_jaxprs(params) -> list:
-    """The jaxprs inside an equation's params (a scan's body, a cond's branches); by hand where
-    this JAX has no jax.extend.core.jaxprs_in_params (a GPU machine's JAX may be another)."""
-    find = getattr(getattr(jax.extend, "core", None), "jaxprs_in_params", None)
-    if find is not None:
-        return list(find(params))
+    """The jaxprs inside an equation's params (a scan's body, a cond's branches, a jit's or a
+    checkpoint's jaxpr), found by their `eqns`: no JAX-internal helper, so that a GPU machine's
+    other JAX version walks them too."""
     found = []
     for v in params.values():
         for x in v if isinstance(v, (tuple, list)) else (v,):
@@ -136,8 +133,9 @@ def main():
            for k, v in (small if a.cpu_small else full).items()}
     dev = jax.devices()[0]
     print(f"devices: {jax.devices()}  ({dev.platform}, {dev.device_kind}), jax {jax.__version__}")
-    fwd = lambda n: (dict(case="dam_break", mode="forward", n=n),  # noqa: E731
-                     lambda: forward(n, cfg["steps"]))
+    def fwd(n):
+        return dict(case="dam_break", mode="forward", n=n), lambda: forward(n, cfg["steps"])
+
     # the forward rows above 1e6 particles last: a process-level abort there (the host's memory,
     # an XLA check) then costs no other row
     todo = [fwd(n) for n in cfg["n"] if n <= LARGE_N]

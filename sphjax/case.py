@@ -263,6 +263,12 @@ def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
     return cfg
 
 
+def of_run(attrs) -> dict:
+    """The validated config a run was made with, from its run.h5 root attributes (`case`, the
+    case file's text, and `overrides`)."""
+    return validate(apply_overrides(tomllib.loads(attrs["case"]), attrs["overrides"].split()))
+
+
 DEFAULT_CASE = "lab_gate.toml"  # the paper's lab case (issue 3); dam_break.toml before
 
 

@@ -82,10 +82,7 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
 
     run = io.read_run(out / "run.h5")
     if cfg is None:
-        import tomllib
-
-        raw = tomllib.loads(run["attrs"]["case"])
-        cfg = case.validate(case.apply_overrides(raw, run["attrs"]["overrides"].split()))
+        cfg = case.of_run(run["attrs"])
     times = times or cfg["plot.times"] or list(run["time"][:: max(1, len(run["time"]) // 4)])
     plot.snapshots(run, times, out)
     plot.energy(run, out)

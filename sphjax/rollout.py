@@ -15,7 +15,7 @@ import numpy as np
 
 from . import neighbors
 from .state import Phase, State
-from .step import NEIGHBORS
+from .step import NEIGHBORS, inside_tank
 
 MAX_REALLOCATIONS = 6
 # A checkpointed step saves its neighbour indices (step.saved_indices), so the backward pass
@@ -34,7 +34,7 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
     """Run `n_steps` steps with lax.scan. Returns ((state, nbrs, report), observations).
 
     report: min_dt_bound (), first_bad_step () int (-1: none), first_bad (): particle index,
-    bad_at (4,): its x, y, |v| and density right after that step (the scan runs on past it).
+    and without exclusion bad_at (4,): its x, y, |v| and density right after that step.
     With exclusion on (state.active set), a bad particle is excluded, not fatal: first_bad_step
     is then the first exclusion, and report["excluded"] holds, per fluid particle, the time
     (inf: not excluded in these steps), x, y, |v| and rho/rho0 at its exclusion.
@@ -55,8 +55,10 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
             min_dt_bound=jnp.minimum(rep["min_dt_bound"], diag["dt_bound"]),
             first_bad_step=jnp.where(newly, k, rep["first_bad_step"]),
             first_bad=jnp.where(newly, diag["first_bad"], rep["first_bad"]),
-            bad_at=jnp.where(newly, _where(st, diag["first_bad"]), rep["bad_at"]),
         )
+        if "bad_at" in rep:  # strict: the scan runs on past the bad step, so keep its place
+            new_rep["bad_at"] = jnp.where(newly, _particle_at(st, diag["first_bad"]),
+                                          rep["bad_at"])
         if "excluded" in rep:  # (Nf,) from the step, padded to the N rows of the report
             pad = lambda a: jnp.pad(a, (0, rep["excluded"]["time"].shape[0] - a.shape[0]))
             now = pad(diag["newly_excluded"])
@@ -69,9 +71,10 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
 
     dtype = state.density.dtype
     rep0 = dict(min_dt_bound=jnp.asarray(jnp.inf, dtype),
-                first_bad_step=jnp.asarray(-1, jnp.int32), first_bad=jnp.asarray(0, jnp.int32),
-                bad_at=jnp.zeros(4, dtype))
-    if state.active is not None:
+                first_bad_step=jnp.asarray(-1, jnp.int32), first_bad=jnp.asarray(0, jnp.int32))
+    if state.active is None:
+        rep0["bad_at"] = jnp.zeros(4, dtype)
+    else:
         n = state.active.shape[0]
         rep0["excluded"] = {key: jnp.full((n,), jnp.inf if key == "time" else jnp.nan, dtype)
                             for key in ("time", "x", "y", "speed", "rho_ratio")}
@@ -113,7 +116,7 @@ def initial_state(scene, particles) -> State:
                  time=jnp.asarray(0.0, dt), active=active)
 
 
-def _where(state: State, i):
+def _particle_at(state: State, i):
     """(4,): particle i's x, y, |v| and density."""
     return jnp.stack([state.position[i, 0], state.position[i, 1],
                       jnp.linalg.norm(state.velocity[i]), state.density[i]])
@@ -124,11 +127,9 @@ def describe_bad(scene, particles, index: int, step_no: int, t: float, at) -> st
     report's bad_at (x, y, |v|, density right after that step)."""
     i = int(index)
     x, y, speed, rho = (float(a) for a in np.asarray(at))
-    p = np.array([x, y])
     phase = Phase(int(particles.phase[i])).name.lower()
-    (length, height), half = scene.tank, 0.5 * scene.dp
-    inside = -half < p[0] < length + half and -half < p[1] < height  # step._bad's test
-    left = "" if inside or not np.all(np.isfinite(p)) else "has left the tank and "
+    out = np.isfinite(x + y) and not inside_tank(x, y, scene.tank, scene.dp)
+    left = "has left the tank and " if out else ""
     return (f"unstable at step {step_no} (t = {t:.5f} s): particle {i} ({phase}) at "
             f"x = {x:.4g} m, y = {y:.4g} m {left}has |v| = {speed:.4g} m/s, "
             f"rho/rho0 = {rho / particles.rho0[i]:.4g}; lower `cfl` (now {scene.cfl}) or dp, "

@@ -277,11 +277,14 @@ def parking_positions(scene):
 
 
 def _bad(pos_f, vel_f, ratio, c0, *, tank, dp):
-    """(Nf,) bool: non-finite, faster than c0, density outside [0.5, 1.5] rho0, or (tank given:
-    (length, height), m) outside the tank by more than dp/2 (through a wall or over the top)."""
+    """(Nf,) bool: non-finite, faster than c0, density outside [0.5, 1.5] rho0, or outside the
+    tank (`inside_tank`)."""
     speed = jnp.linalg.norm(vel_f, axis=-1)
     ok = jnp.all(jnp.isfinite(pos_f), axis=-1) & (speed < c0) & (ratio > 0.5) & (ratio < 1.5)
-    if tank is not None:
-        x, y = pos_f[:, 0], pos_f[:, 1]
-        ok = ok & (x > -0.5 * dp) & (x < tank[0] + 0.5 * dp) & (y > -0.5 * dp) & (y < tank[1])
-    return ~ok
+    return ~(ok & inside_tank(pos_f[:, 0], pos_f[:, 1], tank, dp))
+
+
+def inside_tank(x, y, tank, dp):
+    """x, y (arrays or floats) within the tank (length, height), m, or outside it by at most
+    dp/2 through a wall or the floor (the walls' own spacing); any height above the top is out."""
+    return (x > -0.5 * dp) & (x < tank[0] + 0.5 * dp) & (y > -0.5 * dp) & (y < tank[1])

@@ -20,15 +20,20 @@ def _with_bad_particle(particles, c0):
     return dataclasses.replace(particles, velocity=vel)
 
 
-def test_an_injected_bad_particle_is_excluded_and_the_run_completes(tmp_path, monkeypatch, capsys):
-    cfg = case.load("still_tank", ["dp=0.05", "t_end=0.2", "output_interval=0.05"])
+def _build_with(monkeypatch, change):
+    """case.build patched: its particles go through change(particles, cfg)."""
     build = case.build
 
-    def bad_build(c):
+    def changed(c):
         scene, particles, params = build(c)
-        return scene, _with_bad_particle(particles, c["c0"]), params
+        return scene, change(particles, c), params
 
-    monkeypatch.setattr(case, "build", bad_build)
+    monkeypatch.setattr(case, "build", changed)
+
+
+def test_an_injected_bad_particle_is_excluded_and_the_run_completes(tmp_path, monkeypatch, capsys):
+    cfg = case.load("still_tank", ["dp=0.05", "t_end=0.2", "output_interval=0.05"])
+    _build_with(monkeypatch, lambda p, c: _with_bad_particle(p, c["c0"]))
     summary = run_case(cfg, tmp_path, progress=True)
     err = capsys.readouterr().err
     assert summary["excluded"] == 1
@@ -59,13 +64,7 @@ def test_a_run_stopped_by_too_many_exclusions_keeps_them_in_run_h5(tmp_path, mon
 
     cfg = case.load("still_tank", ["dp=0.05", "t_end=0.2", "output_interval=0.05",
                                    "stop_after_excluded=1e-6"])  # the first exclusion is one too many
-    build = case.build
-
-    def bad_build(c):
-        scene, particles, params = build(c)
-        return scene, _with_bad_particle(particles, c["c0"]), params
-
-    monkeypatch.setattr(case, "build", bad_build)
+    _build_with(monkeypatch, lambda p, c: _with_bad_particle(p, c["c0"]))
     with pytest.raises(SystemExit) as stop:
         run_case(cfg, tmp_path, progress=False)
     assert stop.value.code == 3
@@ -86,15 +85,13 @@ def test_strict_mode_stops_a_particle_that_left_the_tank(tmp_path, monkeypatch, 
 
     cfg = case.load("still_tank", ["dp=0.05", "t_end=0.1", "stop_after_excluded=0"])
     top = cfg["tank.height"]
-    build = case.build
 
-    def outside(c):
-        scene, particles, params = build(c)
+    def outside(particles, c):
         pos = particles.position.copy()
         pos[INJECTED] = [0.25, top + 0.01]  # over the top, at rest: only the tank test sees it
-        return scene, dataclasses.replace(particles, position=pos), params
+        return dataclasses.replace(particles, position=pos)
 
-    monkeypatch.setattr(case, "build", outside)
+    _build_with(monkeypatch, outside)
     with pytest.raises(SystemExit) as stop:
         run_case(cfg, tmp_path, progress=False)
     assert stop.value.code == 3
