@@ -10,13 +10,17 @@ Two rate evaluations per step.
 Velocity Verlet with one rate evaluation per step (sphjax's addition, `integrator = "verlet"`),
 for y = (x, v, *rest) with dx/dt = v (+ any correction the rates add) and k = f(y) carried from
 the previous step (State.rates):
-  x^(n+1) = x^n + dt k_x^n + dt^2/2 k_v^n                       (drift, with the last kick)
-  y*      = (x^(n+1), v^n + dt k_v^n, rest^n + dt k_rest^n)      (predicted end of the step)
-  k^(n+1) = f(y*, t + dt)                                        (the step's one evaluation)
-  (v, rest)^(n+1) = (v, rest)^n + dt/2 (k^n + k^(n+1))           (trapezoidal kick)
-Second order; for forces of the positions alone it is the symplectic velocity Verlet (stable
-for oscillations up to omega dt = 2, where the predictor-corrector's midpoint form is too); the
-velocity-dependent terms (viscosity, XSPH) are evaluated at the predicted velocity.
+  x*      = x^n + dt k_x^n + dt^2/2 k_v^n                       (drift, with the last kick)
+  y*      = (x*, v* = v^n + dt k_v^n, rest^n + dt k_rest^n)      (predicted end of the step)
+  k*      = f(y*, t + dt)                                        (the step's one evaluation)
+  (v, rest)^(n+1) = (v, rest)^n + dt/2 (k^n + k*)                (trapezoidal kick)
+  c^(n+1) = k*_x - v*                     (the correction to dx/dt = v + c: XSPH's, or zero)
+  x^(n+1) = x* + dt/2 (c^(n+1) - c^n)                            (c by the trapezoidal rule)
+  k^(n+1) = (v^(n+1) + c^(n+1), k*_v, k*_rest)                   (carried to the next step)
+Second order, also in c; for forces of the positions alone it is the symplectic velocity Verlet:
+an oscillation up to omega dt = 2 keeps its amplitude, which the predictor-corrector's explicit
+midpoint grows by ~(omega dt)^4/8 a step (tests/unit/test_integrate.py). The velocity-dependent
+terms (viscosity, XSPH's correction) are evaluated at the predicted velocity v*.
 """
 from __future__ import annotations
 
@@ -45,7 +49,15 @@ def velocity_verlet(rates, y, k, t, dt):
     k_new, aux = rates(pred, t + dt)
     kicked = jax.tree.map(lambda a, d0, d1: a + 0.5 * dt * (d0 + d1), (v, *rest), (kv, *krest),
                           tuple(k_new[1:]))
-    return (x_new, *kicked), k_new, aux
+    # dx/dt = v + c (c: XSPH's correction, or none). c enters by the trapezoidal rule too: the
+    # drift took c^n, the positions get dt/2 (c^(n+1) - c^n) after the evaluation (second order;
+    # with c^n alone it would be first). The next drift moves with the kicked velocity v^(n+1)
+    # and c^(n+1), which was evaluated at the predicted velocity v*.
+    c_old = jax.tree.map(lambda d, a: d - a, kx, v)
+    c_new = jax.tree.map(lambda d, a: d - a, k_new[0], pred[1])
+    x_new = jax.tree.map(lambda a, c0, c1: a + 0.5 * dt * (c1 - c0), x_new, c_old, c_new)
+    kx_new = jax.tree.map(lambda a, c: a + c, kicked[0], c_new)
+    return (x_new, *kicked), (kx_new, *k_new[1:]), aux
 
 
 SCHEMES = ("predictor_corrector", "verlet")
