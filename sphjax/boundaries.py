@@ -63,23 +63,34 @@ def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity, row
     return jnp.zeros(n - n_fluid, p_b.dtype).at[rows - n_fluid].set(p_b, mode="drop")
 
 
-def wall_continuity(pairs, f):
-    """Density rate from the boundary neighbours (eq. 12 over the wall rows): a particle moving
-    into a wall is compressed by it. Pair expression (Nf, K), kg/m^3/s once summed."""
-    return pairs.gather(f.mass) * pairs.f_wall * (pairs.vx * pairs.rx + pairs.vy * pairs.ry)
+def wall_continuity(pairs, f, two_phase: bool = False):
+    """Density rate from the boundary neighbours (eq. 12 over the wall rows, eq. 13 with
+    two_phase): a particle moving into a wall is compressed by it. Pair expression (Nf, K),
+    kg/m^3/s once summed. The boundary particles carry water's rho0 and mass; in eq. 13 only
+    their volume m_b / rho_b enters, so a sediment particle is compressed by a wall as by its
+    own phase (with eq. 12 it would get m_b = 1000 dp^2 instead of ~1650 dp^2: 0.61x)."""
+    drho = pairs.gather(f.mass) * pairs.f_wall * (pairs.vx * pairs.rx + pairs.vy * pairs.ry)
+    return drho * (pairs.own(f.rho) / pairs.gather(f.rho)) if two_phase else drho
 
 
-def wall_friction(pairs, f, n_fluid: int, h: float):
+def wall_friction(pairs, f, n_fluid: int, h: float, two_phase: bool = False):
     """No-slip walls: eq. 10 over the boundary neighbours, which move at the wall (gate) velocity
     and take the fluid particle's own viscosity (mu_b = mu_i). Pair expression (x, y), m/s^2.
     Without it the walls are free-slip, and a viscous slump slides over the floor as a plug
-    (measured: the Birnbaum suspension reached the far wall in 0.6 s instead of creeping)."""
+    (measured: the Birnbaum suspension reached the far wall in 0.6 s instead of creeping).
+    two_phase: the boundary particle also takes the fluid particle's density, with its own volume
+    (m_b -> rho_i m_b / rho_b): a mirror of particle i, of either phase (eq. 10's
+    4 m_b / (rho_i + rho_b)^2 with water's m_b, rho_b is 0.94x of it for sediment)."""
     from .physics import viscosity
 
-    return viscosity.laminar(pairs, f, n_fluid, h, grad_f=pairs.f_wall, mu_j=pairs.own(f.mu))
+    if not two_phase:
+        return viscosity.laminar(pairs, f, n_fluid, h, grad_f=pairs.f_wall, mu_j=pairs.own(f.mu))
+    rho_i = pairs.own(f.rho)
+    return viscosity.laminar(pairs, f, n_fluid, h, grad_f=pairs.f_wall, mu_j=pairs.own(f.mu),
+                             rho_j=rho_i, mass_j=rho_i * pairs.gather(f.mass) / pairs.gather(f.rho))
 
 
-def wall_support(pairs, f, n_fluid: int):
+def wall_support(pairs, f, n_fluid: int, two_phase: bool = False):
     """Pressure gradient from the boundary particles, pair expression (x, y), m/s^2 (sphjax's
     addition).
 
@@ -91,10 +102,19 @@ def wall_support(pairs, f, n_fluid: int):
     into the wall with ~2 p / (rho h) and the tank sloshes (E_k ~ 2-15 J/m, mean |v| ~ 0.1 m/s);
     a mirror pressure p_b = p_i, or Adami's p_b without wall continuity, blow up; this form gives
     E_k ~ 0.03 J/m (mean |v| ~ 1 cm/s). The repulsion stays as the paper's guard.
+
+    two_phase: the scene's eq. 7 form, -sum_b m_b (p_i + p_b) / (rho_i rho_b) grad_i W_ib, in which
+    only the boundary particle's volume m_b / rho_b enters. The boundary particles carry water's
+    rho0 and mass, so in eq. 6's form a sediment particle (rho ~ 1650) was held up 13 % harder
+    than by its own phase: the still two-phase tank's bottom sediment row started at +40 m/s^2
+    (dp 0.01) instead of the lattice's -0.4 of every other row (tests/physics/test_walls.py).
     """
-    pr = f.p / (f.rho * f.rho)
-    coef = pairs.shared(-pairs.gather(f.mass) * (pairs.own(pr) + pairs.gather(pr))
-                            * pairs.f_wall)
+    if two_phase:
+        bracket = (pairs.own(f.p) + pairs.gather(f.p)) / (pairs.own(f.rho) * pairs.gather(f.rho))
+    else:
+        pr = f.p / (f.rho * f.rho)
+        bracket = pairs.own(pr) + pairs.gather(pr)
+    coef = pairs.shared(-pairs.gather(f.mass) * bracket * pairs.f_wall)
     return coef * pairs.rx, coef * pairs.ry
 
 

@@ -84,6 +84,8 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
     cont = CONTINUITY[scene.continuity]
     press = PRESSURE[scene.pressure]
     diffusion = scene.density_diffusion != "none"
+    # the walls' terms in the scene's own forms (boundaries.wall_support, wall_continuity)
+    eq7, eq13 = scene.pressure == "eq7", scene.continuity == "eq13"
 
     def rates(y, t, params, nbrs):
         idx = nbrs.idx
@@ -131,9 +133,10 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
         def wall_terms(pw):  # the boundary neighbours' pair expressions: (acc, drho)
             return (pairs_mod.add(
                         boundaries.repulsion(pw, normal, params, dp, two_sided=two_sided),
-                        boundaries.wall_support(pw, f, nf) if walls else None,
-                        boundaries.wall_friction(pw, f, nf, h) if walls and lam else None),
-                    boundaries.wall_continuity(pw, f) if walls else None)
+                        boundaries.wall_support(pw, f, nf, two_phase=eq7) if walls else None,
+                        boundaries.wall_friction(pw, f, nf, h, two_phase=eq7)
+                        if walls and lam else None),
+                    boundaries.wall_continuity(pw, f, two_phase=eq13) if walls else None)
 
         # on every row's slots without wall rows; else a pass of their own (below)
         wall_acc, wall_drho = wall_terms(pr) if wall_rows is None else (None, None)
