@@ -67,6 +67,8 @@ def parse_bounds(specs, names):
                 raise ValueError
         except ValueError:
             raise CaseError(f"--bounds {spec!r}: expected KEY=LO:HI with 0 < LO < HI") from None
+        if not math.isfinite(hi):  # the box is in log-space: an infinite side has no log
+            raise CaseError(f"--bounds {spec!r}: HI = {hi}: expected a finite upper bound")
         given[key] = [lo, hi]
     return given
 
@@ -77,12 +79,46 @@ def parse_refine(text):
         return None if text == "none" else text
     try:
         dp = float(text)
-        if not dp > 0:
+        if not 0 < dp < math.inf:
             raise ValueError
     except ValueError:
         raise CaseError(f"--refine {text!r}: expected a coarse particle spacing dp > 0, "
                         f"'auto' or 'none'") from None
     return dp
+
+
+def check_refine(refine, cfg):
+    """A coarse stage's dp must be coarser than the case's: a finer one is no first guess, and
+    costs more than the fit it would speed up."""
+    if refine is not None and not refine > cfg["dp"]:
+        raise CaseError(f"--refine {refine:g}: not coarser than the case's dp = {cfg['dp']:g}; "
+                        f"expected a coarse dp > {cfg['dp']:g}, 'auto' or 'none'")
+
+
+def check_numbers(args):
+    """The numeric flags argparse reads as any int or float (nan, inf, negative included)."""
+    if args.iters < 0:
+        raise CaseError(f"--iters {args.iters}: expected a whole number >= 0 (0: evaluate the "
+                        f"start only)")
+    if not 0 < args.lr < math.inf:
+        raise CaseError(f"--lr {args.lr:g}: expected a finite step > 0 (Adam's, in log-space)")
+    if args.window is not None and not 0 < args.window < math.inf:
+        raise CaseError(f"--window {args.window:g}: expected a finite time > 0, s (the interval "
+                        f"the gradients are cut at)")
+
+
+def check_out(text) -> Path | None:
+    """--out as a directory that can be made: refused now, not after the fit, when the empty
+    name or a file on its path would end in a traceback."""
+    if text is None:
+        return None
+    if not text.strip():
+        raise CaseError(f"--out {text!r}: expected a directory name")
+    path = Path(text)
+    existing = next(q for q in (path, *path.parents) if q.exists())  # "." at worst
+    if not existing.is_dir():
+        raise CaseError(f"--out {text!r}: {str(existing)!r} is a file; expected a directory")
+    return path
 
 
 def parse_horizon(text, t_last):
@@ -105,7 +141,7 @@ def check_landscape(n, factor, names):
     if n and len(names) < 2:
         raise CaseError(f"--landscape {n}: needs two or more --params (got {len(names)}: "
                         f"{','.join(names)})")
-    if not factor > 1:
+    if not 1 < factor < math.inf:
         raise CaseError(f"--landscape-factor {factor:g}: expected a factor > 1")
 
 
@@ -133,32 +169,61 @@ def next_jacobian(jacobian, why, res, label):
     return "fd", f"auto: the {label} stage's check found {checked['reason']}"
 
 
+def load_observations(data, cfg):
+    """--data: a CSV file checked against the case (its run, tank and probes), or a data set."""
+    from sphjax import probes
+
+    from . import observations
+
+    if Path(data).is_file():
+        return observations.load(data, t_end=cfg["t_end"], probes=probes.columns(cfg["probes"]),
+                                 tank_length=cfg["tank.length"])
+    return observations.from_dataset(data, t_end=cfg["t_end"])
+
+
+def load_levels(case_source, cfg, sets, refine, horizons):
+    """[(label, config, horizon)]: the horizon curriculum on the first level, then each level
+    (the coarse one, if any, then the case's dp) on every observation. Every config is loaded,
+    so validated, here: before the fit starts and before any output is made."""
+    from sphjax import case
+
+    levels = [(f"dp {cfg['dp']:g}", cfg)]
+    if refine is not None:
+        try:
+            coarse = case.load(case_source, sets + [f"dp={refine:g}"])
+        except CaseError as e:
+            raise CaseError(f"--refine {refine:g}: the coarse stage is refused: {e}") from None
+        levels.insert(0, (f"coarse dp {refine:g}", coarse))
+    first_label, first_cfg = levels[0]
+    return ([(f"{first_label}, t <= {t:g} s", first_cfg, t) for t in horizons]
+            + [(label, level_cfg, None) for label, level_cfg in levels])
+
+
 def main(args) -> int:
     from sphjax.distributed import cpu_devices
 
     cpu_devices()   # first, before anything starts JAX's backend: a device per core
     import jax
 
-    from sphjax import case, probes
+    from sphjax import case
 
     from . import defaults, observations, plots, report
     from .fit import Fit
 
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     names = [n.strip() for n in args.params.split(",") if n.strip()]
+    Fit.check_names(names)
+    check_numbers(args)
+    out = check_out(args.out)
     bounds = parse_bounds(args.bounds, names)
     check_landscape(args.landscape, args.landscape_factor, names)
     refine = parse_refine(args.refine)
     sets = list(args.set)
     cfg = case.load(args.case, sets)
-    if Path(args.data).is_file():
-        obs = observations.load(args.data, t_end=cfg["t_end"],
-                                probes=probes.columns(cfg["probes"]))
-    else:
-        obs = observations.from_dataset(args.data, t_end=cfg["t_end"])
+    obs = load_observations(args.data, cfg)
     t_last = float(obs.t.max())  # a fit's runs end at the last observation
     horizons = parse_horizon(args.horizon, t_last)
-    Fit.check_names(names)   # before the defaults read the case's values
+    Fit.check_in_case(cfg, names)   # before the defaults read the case's values
     Fit.check_start(names, [cfg[n] for n in names])
     extra, cap_note = defaults.cap_for(cfg, sets, names)
     if extra:
@@ -169,6 +234,8 @@ def main(args) -> int:
     refine_note = None
     if refine == "auto":
         refine, refine_note = defaults.refine_for(cfg, t_last)
+    check_refine(refine, cfg)
+    levels = load_levels(args.case, cfg, sets, refine, horizons)
     chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note, refine_note)
                                                   if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
@@ -176,18 +243,10 @@ def main(args) -> int:
         log(warning)
     if cfg["precision"] == "float64":   # only once the input is known good
         jax.config.update("jax_enable_x64", True)
-    out = Path(args.out or f"runs/{cfg['name']}_calibration")
-    out.mkdir(parents=True, exist_ok=True)
+    out = out or Path(f"runs/{cfg['name']}_calibration")
     stages, p_init, t_all, start = [], None, 0.0, None
-    levels = ([(f"coarse dp {refine:g}", sets + [f"dp={refine:g}"])]
-              if refine is not None else []) + [(f"dp {cfg['dp']:g}", sets)]
-    # the horizon curriculum runs on the first level, then each level fits every observation
-    first_label, first_sets = levels[0]
-    levels = [(f"{first_label}, t <= {t:g} s", first_sets, t) for t in horizons] + \
-        [(label, level_sets, None) for label, level_sets in levels]
     jacobian, why = args.jacobian, None
-    for k, (label, level_sets, horizon) in enumerate(levels):
-        level_cfg = case.load(args.case, level_sets) if level_sets is not sets else cfg
+    for k, (label, level_cfg, horizon) in enumerate(levels):
         level_obs = observations.until(obs, horizon) if horizon is not None else obs
         fit = Fit(level_cfg, level_obs, names, loss=args.loss, window=args.window,
                   bounds=bounds, log=log)
@@ -220,6 +279,7 @@ def main(args) -> int:
                                          n=args.landscape, log=log)
     res["identifiability"] = report.identifiability(names, res["fitted"],
                                                     res["standard_errors"], res["correlation"])
+    out.mkdir(parents=True, exist_ok=True)  # only now: a refused or failed fit leaves none
     (out / "calibration.json").write_text(json.dumps(json_ready(res), indent=2, allow_nan=False))
     plots.all(res, obs, out)
     for line in res["identifiability"]:

@@ -32,6 +32,18 @@ GROW, GROW_ATTEMPTS = 1.25, 3  # neighbour capacity growth on an overflow, and h
 # 3.5 since, the tangents spread over two CPU devices); a tangent costs ~1.5 forward runs, so
 # forward mode stays ahead up to three parameters.
 FORWARD_GRAD_MAX = 3
+# the sediment Params each law reads (sphjax/physics/rheology.py); every law is capped at mu_max
+LAW_KEYS = {"newtonian": ("sediment.mu_B",),
+            "bingham": ("sediment.mu_B", "sediment.tau_B"),
+            "cross": ("sediment.mu_B", "sediment.mu_0", "sediment.cross_K", "sediment.cross_m"),
+            "bingham_cross": ("sediment.mu_B", "sediment.tau_B"),
+            "hbp": ("sediment.K", "sediment.n", "sediment.m_reg", "sediment.tau_B")}
+# Params keys read only while a physics switch is on: key -> (switch, its value when off)
+SWITCHED_BY = {"physics.delta": ("physics.density_diffusion", "none"),
+               "eps_xsph": ("physics.xsph", False),
+               "alpha": ("physics.artificial_viscosity", False),
+               "beta": ("physics.artificial_viscosity", False),
+               "water.mu": ("physics.laminar_viscosity", False)}
 
 
 def _on_one_device(a):
@@ -49,6 +61,7 @@ class Evaluations:
     def __init__(self, cfg, obs, names, *, loss="eq26", bounds=None, window=None,
                  capacity_multiplier=None, log=print):
         self.check_names(names)
+        self.check_in_case(cfg, names)
         if loss not in ("eq26", "lsq"):
             raise CaseError(f"--loss {loss!r}: expected 'eq26' or 'lsq'")
         self.cfg, self.obs, self.names, self.loss_kind = cfg, obs, list(names), loss
@@ -84,9 +97,41 @@ class Evaluations:
         allowed = ", ".join(k for k in PARAM_KEYS if k != "c0")
         if not names:
             raise CaseError(f"--params: expected one or more of {allowed}")
-        for n in names:
+        for i, n in enumerate(names):
             if n not in PARAM_KEYS or n == "c0":
                 raise CaseError(f"--params {n}: not a calibratable Params key; allowed: {allowed}")
+            if n in names[:i]:
+                raise CaseError(f"--params {','.join(names)}: {n} is given twice; fit each "
+                                f"parameter once")
+
+    @staticmethod
+    def check_in_case(cfg, names):
+        """Each name a parameter the case uses: one it lacks (gate.speed without a gate) or
+        never reads (a sediment law's parameter without sediment) would fit a flat cost."""
+        for n in names:
+            why = Evaluations.unused_because(cfg, n)
+            if why:
+                raise CaseError(f"--params {n}: has no effect on the case {cfg['name']!r}: "
+                                f"{why}; fit a parameter it uses")
+
+    @staticmethod
+    def unused_because(cfg, name) -> str | None:
+        """Why the case never reads Params key `name` (None: it does)."""
+        if name == "gate.speed" and not cfg["gate"]:
+            return "it has no [gate]"
+        if name.startswith("sediment."):
+            law = cfg["sediment.law"]
+            if not cfg["has_sediment"]:
+                return "it has no sediment block"
+            if not cfg["physics.laminar_viscosity"]:
+                return "physics.laminar_viscosity = false (no rheology is computed)"
+            if name != "sediment.mu_max" and name not in LAW_KEYS[law]:
+                return (f"sediment.law = {law!r} reads "
+                        f"{', '.join(LAW_KEYS[law] + ('sediment.mu_max',))}")
+        switch, off = SWITCHED_BY.get(name, (None, None))
+        if switch and cfg[switch] == off:
+            return f"{switch} = {'false' if off is False else repr(off)}"
+        return None
 
     @staticmethod
     def check_start(names, values):

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from sphjax import data
-from sphjax.case import CaseError
+from sphjax.case import CaseError, read_text
 
 QUANTITIES = ("sediment_height", "free_surface", "water_front", "sediment_front")
 PROBE = "probe:"  # + a column of sphjax.probes.columns(cfg["probes"])
@@ -61,22 +61,32 @@ def _num(text, row, col, path):  # row: the file's line number
     return v
 
 
-def load(path, *, t_end: float | None = None, probes=None) -> Observations:
+def load(path, *, t_end: float | None = None, probes=None,
+         tank_length: float | None = None) -> Observations:
     """Read and validate an observation CSV (one-line CaseError on any bad row).
-    probes: the case's probe columns (sphjax.probes.columns) that `probe:<column>` may name."""
+    probes: the case's probe columns (sphjax.probes.columns) that `probe:<column>` may name;
+    tank_length: the case's, m, which every station x must lie within."""
     p = Path(path)
     if not p.is_file():
         raise CaseError(f"observation file {str(path)!r} not found")
-    numbered = [(i, ln) for i, ln in enumerate(p.read_text().splitlines(), start=1)
+    numbered = [(i, ln) for i, ln in enumerate(read_text(p, "an observation CSV").splitlines(),
+                                               start=1)
                 if ln.strip() and not ln.lstrip().startswith("#")]   # i: the file's line
-    rows = [(i, r) for (i, _), r in zip(numbered, csv.reader([ln for _, ln in numbered]))]
+    try:
+        rows = [(i, r) for (i, _), r in zip(numbered, csv.reader([ln for _, ln in numbered]))]
+    except csv.Error as e:
+        raise CaseError(f"{path}: not a readable CSV ({e})") from None
     header = [c.strip() for c in rows[0][1]] if rows else []
     if header not in (["quantity", "t", "x", "value"], ["quantity", "t", "x", "value", "weight"]):
         raise CaseError(f"{path}: header = {','.join(header)!r}: expected "
                         f"'quantity,t,x,value[,weight]'")
     q, t, x, v, w = [], [], [], [], []
     span = f"0..{t_end:g} s" if t_end is not None else "t >= 0"
+    seen = {}  # (quantity, t, x) -> (line, value): one value each
     for i, r in rows[1:]:
+        if len(r) > len(header):  # a shifted or merged row: its cells cannot be trusted
+            raise CaseError(f"{path}: line {i}, cells = {len(r)}: expected at most "
+                            f"{len(header)} ({','.join(header)})")
         r = [c.strip() for c in r] + [""] * (5 - len(r))
         if r[0].startswith(PROBE):
             _check_probe(r[0], probes, i, path)
@@ -89,6 +99,9 @@ def load(path, *, t_end: float | None = None, probes=None) -> Observations:
                             f"(raise t_end with --set t_end=...)")
         if r[0] in NEEDS_X:
             xx = _num(r[2], i, "x", path)
+            if xx < 0 or (tank_length is not None and xx > tank_length + 1e-9):
+                inside = f"0..{tank_length:g} m" if tank_length is not None else "x >= 0"
+                raise CaseError(f"{path}: line {i}, x = {xx:g}: outside the tank ({inside})")
         elif r[2]:
             raise CaseError(f"{path}: line {i}, x = {r[2]!r}: must be empty for {r[0]}")
         else:
@@ -96,10 +109,23 @@ def load(path, *, t_end: float | None = None, probes=None) -> Observations:
         ww = _num(r[4], i, "weight", path) if r[4] else 1.0
         if ww <= 0:
             raise CaseError(f"{path}: line {i}, weight = {ww}: expected a positive number")
-        q.append(r[0]); t.append(tt); x.append(xx); v.append(_num(r[3], i, "value", path)); w.append(ww)
+        vv = _num(r[3], i, "value", path)
+        _check_repeat(seen, (r[0], tt, None if np.isnan(xx) else xx), i, vv, path)
+        q.append(r[0]); t.append(tt); x.append(xx); v.append(vv); w.append(ww)
     if not q:
         raise CaseError(f"{path}: no observations")
     return Observations(tuple(q), np.array(t), np.array(x), np.array(v), np.array(w))
+
+
+def _check_repeat(seen, key, i, value, path):
+    """A quantity observed twice at the same t and x with two values is a typo or a merge of
+    two files: a fit would split the difference silently. (The same value twice is kept.)"""
+    if key in seen and seen[key][1] != value:
+        q, t, x = key
+        where = f"t = {t:g} s" + (f", x = {x:g} m" if x is not None else "")
+        raise CaseError(f"{path}: line {i}, value = {value:g}: line {seen[key][0]} gives {q} at "
+                        f"{where} the value {seen[key][1]:g}; one value per quantity, t and x")
+    seen.setdefault(key, (i, value))
 
 
 def _check_probe(quantity, probes, i, path):

@@ -85,7 +85,21 @@ def validate(probes, cfg) -> list[dict]:
             raise CaseError(f"probes.{i}.name = {p['name']!r}: used by an earlier probe; "
                             f"names must be unique")
         seen.add(p["name"])
+    _check_columns(out)
     return out
+
+
+def _check_columns(specs):
+    """Every probe's CSV columns (`columns`) unique: a velocity probe `v` writes v_u and v_v,
+    which a probe named v_u would overwrite in probes.csv and make ambiguous in calibration."""
+    owner = {}
+    for i, s in enumerate(specs):
+        for col in columns([s]):
+            if col in owner:
+                raise CaseError(f"probes.{i}.name = {s['name']!r}: its column {col!r} is also a "
+                                f"column of probes.{owner[col]} (a velocity probe v writes v_u "
+                                f"and v_v); rename one of them")
+            owner[col] = i
 
 
 def _validate_probe(i, p, cfg) -> dict:

@@ -15,28 +15,38 @@ class CaseError(ValueError):
 POS, NONNEG, ANY = "a positive number", "a number >= 0", "a number"
 
 
+def describe(kind, allowed) -> str:
+    """What a key of this kind and rule accepts, for the message of a bad or missing value."""
+    if kind == "bool":
+        return "true or false"
+    if kind == "str":
+        return f"one of {', '.join(map(repr, allowed))}" if allowed else "a string"
+    number = (f"a number in [{allowed[0]}, {allowed[1]}]" if isinstance(allowed, tuple)
+              else allowed or ANY)
+    return f"a list of numbers (each {number})" if kind == "list" else number
+
+
 def check_value(key, value, kind, allowed):
     """Type- and range-check one value; returns it normalised (int -> float)."""
     shown = repr(value)
     if kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise CaseError(f"{key} = {shown}: expected {allowed or ANY}")
+            raise CaseError(f"{key} = {shown}: expected {describe(kind, allowed)}")
         value = float(value)
         if allowed == POS and value <= 0 or allowed == NONNEG and value < 0:
             raise CaseError(f"{key} = {shown}: expected {allowed}")
         if isinstance(allowed, tuple) and not allowed[0] <= value <= allowed[1]:
-            raise CaseError(f"{key} = {shown}: expected a number in [{allowed[0]}, {allowed[1]}]")
+            raise CaseError(f"{key} = {shown}: expected {describe(kind, allowed)}")
     elif kind == "bool":
         if not isinstance(value, bool):
             raise CaseError(f"{key} = {shown}: expected true or false")
     elif kind == "str":
-        if not isinstance(value, str):
-            raise CaseError(f"{key} = {shown}: expected a string")
-        if allowed and value not in allowed:
-            raise CaseError(f"{key} = {shown}: expected one of {', '.join(map(repr, allowed))}")
+        # a wrong type names the choices too: the user needs them either way
+        if not isinstance(value, str) or allowed and value not in allowed:
+            raise CaseError(f"{key} = {shown}: expected {describe(kind, allowed)}")
     elif kind == "list":
         if not isinstance(value, list):
-            raise CaseError(f"{key} = {shown}: expected a list of numbers")
+            raise CaseError(f"{key} = {shown}: expected {describe(kind, allowed)}")
         value = [check_value(key, v, "float", allowed) for v in value]
     return value
 
