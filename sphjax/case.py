@@ -366,8 +366,13 @@ def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
 
 def of_run(attrs) -> dict:
     """The validated config a run was made with, from its run.h5 root attributes (`case`, the
-    case file's text, and `overrides`)."""
-    return validate(apply_overrides(tomllib.loads(attrs["case"]), attrs["overrides"].split()))
+    case file's text, and `override_list`, one string per --set; a file written before it
+    has only `overrides`, joined by spaces, which splits a value with a space)."""
+    if "override_list" in attrs:
+        given = [o.decode() if isinstance(o, bytes) else str(o) for o in attrs["override_list"]]
+    else:
+        given = attrs["overrides"].split()
+    return validate(apply_overrides(tomllib.loads(attrs["case"]), given))
 
 
 def read_text(path: Path, what: str) -> str:

@@ -65,11 +65,16 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
           f"({summary['particle_steps_per_s']:.3g} fluid particle-steps/s after the first "
           f"frame, which includes compilation: {summary['first_chunk_s']:.1f} s)", file=sys.stderr)
     if "martin_moyce_front_error" in summary:
-        print(f"Martin & Moyce eq. 26 error: front {100 * summary['martin_moyce_front_error']:.2f} % "
+        print(f"Martin & Moyce eq. 26 error: front {_percent(summary['martin_moyce_front_error'])} "
               f"against Table 2 shifted by the experiment's start lag dT = "
-              f"{summary['martin_moyce_start_lag_T']:g} (raw {100 * summary['martin_moyce_front_error_raw']:.2f} %), "
-              f"residual height {100 * summary['martin_moyce_height_error']:.2f} %", file=sys.stderr)
+              f"{summary['martin_moyce_start_lag_T']:g} (raw {_percent(summary['martin_moyce_front_error_raw'])}), "
+              f"residual height {_percent(summary['martin_moyce_height_error'])}", file=sys.stderr)
     return summary
+
+
+def _percent(error: float) -> str:
+    """An eq. 26 error, or why there is none (NaN: too few data points within the run)."""
+    return f"{100 * error:.2f} %" if error == error else "n/a (too few data points in the run)"
 
 
 DT_TOLERANCE = 1.25  # the bound already carries the safety factor cfl (0.25): warn past 1.25x
@@ -134,7 +139,7 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
 
     if cfgs[0]["precision"] == "float64":
         jax.config.update("jax_enable_x64", True)
-    from . import ensemble, io, plot
+    from . import ensemble, io, rollout
 
     scene, particles, params = ensemble.batch(cfgs)
     rank, writer = jax.process_index(), None
@@ -148,6 +153,19 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
     try:  # on_frame on every process: the frame is gathered from all of them
         summary = ensemble.simulate_ensemble(scene, particles, params, progress=progress,
                                              on_frame=lambda k, s: writer and writer.write(s))
+    except rollout.Unstable as e:  # as a run stops: one line, exit 3, the frames kept
+        b = e.member
+        named = ", ".join(f"{k} = {v:g}" for k, v in zip(keys, grid[b]))
+        message = str(e).replace(f"member {b}: ", f"member {b} ({named}): ", 1)
+        kept = ""
+        if writer:  # process 0; like summary.json, ensemble.json is for a finished batch
+            writer.close(status=message)
+            kept = (f". The {len(writer.times)} frame(s) written so far are kept in "
+                    f"{out / 'ensemble.h5'}")
+            if len(writer.times) > 1:
+                _ensemble_pictures(cfgs[0], out)
+        print(f"\nerror: {message}{kept}", file=sys.stderr)
+        raise SystemExit(3)
     except Exception as e:
         if writer:
             writer.close(status=str(e))
@@ -160,18 +178,25 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
               f"{summary['wall_s']:.1f} s; process 0 writes {out}", file=sys.stderr)
         return summary
     writer.close()
-    cfg = cfgs[0]
-    stations = cfg["observe.stations"]
-    if stations:
-        times = cfg["observe.profile_times"] or [cfg["t_end"]]
-        summary.update(plot.ensemble_summary(out / "ensemble.h5", stations, times, out,
-                                             h=cfg["h_over_dp"] * cfg["dp"]))
+    summary.update(_ensemble_pictures(cfgs[0], out))
     summary.update(keys=keys, values=grid.tolist())
     (out / "ensemble.json").write_text(json.dumps(summary, indent=2))
     print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
           f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s); process 0 ran "
           f"members {local}", file=sys.stderr)
     return summary
+
+
+def _ensemble_pictures(cfg, out: Path) -> dict:
+    """With observe.stations: ensemble_stations.png and ensemble_summary.png; their figures."""
+    from . import plot
+
+    stations = cfg["observe.stations"]
+    if not stations:
+        return {}
+    times = cfg["observe.profile_times"] or [cfg["t_end"]]
+    return plot.ensemble_summary(out / "ensemble.h5", stations, times, out,
+                                 h=cfg["h_over_dp"] * cfg["dp"])
 
 
 def _plot(args) -> int:

@@ -23,7 +23,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import case, neighbors
 from .case import CaseError
-from .rollout import MAX_REALLOCATIONS, Unstable, describe_bad, initial_state, scan_steps
+from .rollout import (MAX_REALLOCATIONS, Rate, Unstable, _progress, describe_bad,
+                      initial_state, scan_steps)
 from .step import make_step, neighbor_search
 
 # case key -> Params field
@@ -126,7 +127,7 @@ def _rows(tree, n):
 
 
 def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
-                      stream=sys.stderr, mesh=None):
+                      stream=None, mesh=None):
     """Run every member of a batched `params` (leading axis B) in one rollout.
 
     The members are laid out over `mesh` (default: every device of every process), padded to a
@@ -143,6 +144,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     reallocations and neighbor_capacity (K at the end).
     """
     n_b = int(jax.tree.leaves(params)[0].shape[0])
+    stream = sys.stderr if stream is None else stream  # now: a caller may have replaced it
     mesh = mesh or ensemble_mesh()
     n_pad = -(-n_b // mesh.devices.size) * mesh.devices.size
     # each device runs its members as one vmapped rollout (a shard_map: nothing crosses the
@@ -174,8 +176,9 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     if on_frame:
         on_frame(0, _rows(to_host(states), n_b))
     t_start, first_s, n_realloc = _time.perf_counter(), None, 0
+    rate, talk = Rate(scene), progress and rank0
     for k in range(1, scene.n_frames + 1):
-        t0 = _time.perf_counter()
+        t0, realloc0 = _time.perf_counter(), n_realloc
         for attempt in range(1, MAX_REALLOCATIONS + 2):
             new, new_nbrs, rep = chunk(states, params, nbrs)
             rep = to_host(rep)
@@ -195,23 +198,29 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
             if k == 1:
                 states = prime(states0, params, nbrs)
             n_realloc += 1
+            if talk:  # as rollout.simulate says it: an overflow is never silent
+                print(f"\nneighbour list overflow at frame {k} (member {worst}): reallocated "
+                      f"with {neighbors.describe(one)} for all members, redoing the chunk",
+                      file=stream)
+        dt_chunk = _time.perf_counter() - t0
         if first_s is None:
-            first_s = _time.perf_counter() - t0
+            first_s = dt_chunk
+        rate.add(k, dt_chunk, recompiled=n_realloc > realloc0)
         bad = rep["first_bad_step"][:n_b]
         if (bad >= 0).any():
             b = int(np.argmax(bad >= 0))
             step_no = (k - 1) * scene.steps_per_frame + int(bad[b]) + 1
-            raise Unstable(f"member {b}: " + describe_bad(
+            stop = Unstable(f"member {b}: " + describe_bad(
                 scene, particles, int(rep["first_bad"][b]), step_no, step_no * scene.dt,
                 rep["bad_at"][b]))
+            stop.member = b
+            raise stop
         states, nbrs = new, new_nbrs
         if on_frame:
             on_frame(k, _rows(to_host(states), n_b))
-        if progress and rank0:
-            el = _time.perf_counter() - t_start
-            print(f"\rframe {k}/{scene.n_frames}  t = {k * scene.steps_per_frame * scene.dt:.3f} s"
-                  f"  {n_b} members  {el:.0f} s elapsed", end="", file=stream, flush=True)
-    if progress and rank0:
+        if talk:
+            _progress(scene, k, rate, t_start, stream, members=n_b)
+    if talk:
         print(file=stream)
     wall = _time.perf_counter() - t_start
     local = sorted({i for s in states.position.addressable_shards

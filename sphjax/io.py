@@ -8,8 +8,9 @@ Layout of `run.h5` (F frames, N particles, fluid rows first):
   /pressure  (F, N)     Pa (Tait EOS of each particle's phase)
   /phase     (N,)       int8, sphjax.Phase codes: 0 water, 1 sediment, 2 wall, 3 gate
   /mass      (N,)       kg per m of depth
-  root attributes: case (the case file text), overrides, dp, h, dt, n_fluid, version, status
-  ("running", "complete" or the instability message).
+  root attributes: case (the case file text), overrides (joined by spaces), override_list (one
+  string per --set), dp, h, dt, n_fluid, version, status ("running", "complete" or the
+  instability message).
   /probes    only with [[probes]] (sphjax/probes.py says how each reads the particles):
     /probes/time    (T,)     s, the sampled steps (every `every_steps`-th step, from t = 0)
     /probes/<name>  (T,)     m (water_level, sediment_level) or Pa (pressure); (T, 2) m/s (u, v)
@@ -45,7 +46,7 @@ class RunWriter:
                              chunks=(1,) + shape[1:])
         f["phase"] = particles.phase.astype(np.int8)
         f["mass"] = particles.mass
-        f.attrs.update(case=cfg.get("_text", ""), overrides=" ".join(cfg.get("_overrides", [])),
+        f.attrs.update(case=cfg.get("_text", ""), **_overrides(cfg),
                        dp=scene.dp, h=scene.h, dt=scene.dt, n_fluid=scene.n_fluid,
                        version=version, status="running")
         if cfg.get("probes"):
@@ -90,6 +91,13 @@ class RunWriter:
         self.f.create_dataset("exclusions", data=table).attrs["columns"] = list(cols)
         self.f.attrs["status"] = status
         self.f.close()
+
+
+def _overrides(cfg) -> dict:
+    """The --set overrides as attributes: `overrides` joined by spaces, and `override_list`, one
+    string each, the only form that keeps a value with a space (`plot.times=[0.3, 0.64]`)."""
+    given = [str(o) for o in cfg.get("_overrides", [])]
+    return dict(overrides=" ".join(given), override_list=np.array(given, dtype=h5py.string_dtype()))
 
 
 def _create_probes(f, cfg, dt: float):
@@ -188,6 +196,7 @@ class EnsembleWriter:
 
     def __init__(self, path, scene, particles, cfg, keys, values, c0s, version: str):
         self.f = h5py.File(path, "w")
+        self.times = []
         n, b = scene.n_total, len(values)
         self.rho0, self.c0s = particles.rho0, np.asarray(c0s, float)
         self.f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
@@ -200,7 +209,7 @@ class EnsembleWriter:
         ens = self.f.create_group("ensemble")
         ens["values"] = np.asarray(values, float)
         ens.attrs["keys"] = list(keys)
-        self.f.attrs.update(case=cfg.get("_text", ""), overrides=" ".join(cfg.get("_overrides", [])),
+        self.f.attrs.update(case=cfg.get("_text", ""), **_overrides(cfg),
                             dp=scene.dp, h=scene.h, dt=scene.dt, n_fluid=scene.n_fluid,
                             version=version, status="running")
 
@@ -217,6 +226,7 @@ class EnsembleWriter:
             ds.resize((ds.shape[0], k + 1) + ds.shape[2:])
             ds[:, k] = arr
         self.f.flush()
+        self.times.append(float(np.asarray(states.time)[0]))
 
     def close(self, status="complete"):
         self.f.attrs["status"] = status

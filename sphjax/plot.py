@@ -1,6 +1,7 @@
 """Pictures (matplotlib, Agg): particle snapshots and the comparison with reference data."""
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -30,40 +31,84 @@ def _frame_at(run, t):
     return int(np.argmin(np.abs(run["time"] - t)))
 
 
+def shown(run, k):
+    """(N,) bool: the particles of frame k to draw, those not excluded (run.h5 `/active`, whose
+    excluded rows io.read_run reads at NaN positions; a file written by hand may park them)."""
+    ok = np.isfinite(run["position"][k]).all(-1)
+    if "active" in run:
+        ok &= run["active"][k] != 0
+    return ok
+
+
+def tank_box(run):
+    """(x0, x1, y0, y1), m: the wall rows at t = 0 and dp around them, the limits of every
+    picture of the particles, so that neither an excluded particle parked 3h above the tank nor
+    a gate lifted out of it squeezes the tank into a corner."""
+    dp = float(run["attrs"]["dp"])
+    pos = run["position"][0]
+    ok = shown(run, 0)
+    wall = ok & (run["phase"] == Phase.WALL)
+    pts = pos[wall] if wall.any() else pos[ok]
+    (x0, y0), (x1, y1) = pts.min(0) - dp, pts.max(0) + dp
+    return float(x0), float(x1), float(y0), float(y1)
+
+
+def _layout(box, n: int):
+    """(rows, cols), figure size and panel width (in) for n equal-aspect panels of the tank box:
+    side by side for a tank about as high as long, stacked for a flatter one, the figure sized to
+    the panels (a fixed 9 in width left a third to a half of a lab-tank snapshot blank)."""
+    x0, x1, y0, y1 = box
+    r = (y1 - y0) / (x1 - x0)
+    if r >= 0.75:
+        w = min(4.0, 4.5 / r)
+        return (1, n), (n * (w + 1.4), w * r + 0.9), w
+    w = min(8.0 if r > 0.15 else 12.0, 4.0 / r)
+    return (n, 1), (w + 2.0, n * (w * r + 0.5) + 0.4), w
+
+
 def snapshots(run, times, out_dir) -> list[Path]:
     """One PNG per time with three panels: phase, |v| and pressure."""
     out_dir = Path(out_dir)
     dp = float(run["attrs"]["dp"])
     phase = run["phase"]
-    fluid = phase <= Phase.SEDIMENT
+    box = tank_box(run)
+    (rows, cols), figsize, width = _layout(box, 3)
+    size = max(0.05, (0.9 * dp * width * 72 / (box[1] - box[0])) ** 2)  # a particle's area, pt^2
     paths = []
     for t in times:
         k = _frame_at(run, t)
+        on = shown(run, k)
+        fluid = on & (phase <= Phase.SEDIMENT)
+        solid = on & (phase > Phase.SEDIMENT)
         pos = run["position"][k]
         speed = np.linalg.norm(run["velocity"][k], axis=-1)
-        xspan, yspan = np.ptp(pos[:, 0]) or 1.0, np.ptp(pos[:, 1]) or 1.0
-        width = 9.0
-        panel_h = min(4.0, max(1.5, 0.8 * width * yspan / xspan))
-        fig, axes = plt.subplots(3, 1, figsize=(width, 3 * panel_h + 0.6), sharex=True,
-                                 constrained_layout=True)
-        points_per_m = min(0.8 * width * 72 / xspan, 0.8 * panel_h * 72 / yspan)
-        size = max(0.05, (0.9 * dp * points_per_m) ** 2)
-        colors = [PHASE_COLORS[Phase(p)] for p in phase]
-        axes[0].scatter(pos[:, 0], pos[:, 1], c=colors, s=size, lw=0)
+        fig, axes = plt.subplots(rows, cols, figsize=figsize, sharex=True, sharey=True,
+                                 constrained_layout=True, squeeze=False)
+        axes = axes.ravel()
+        colors = [PHASE_COLORS[Phase(p)] for p in phase[on]]
+        axes[0].scatter(pos[on, 0], pos[on, 1], c=colors, s=size, lw=0)
         sm = plt.cm.ScalarMappable(cmap=matplotlib.colors.ListedColormap(list(PHASE_COLORS.values())),
                                    norm=matplotlib.colors.BoundaryNorm(np.arange(5) - 0.5, 4))
         cb = fig.colorbar(sm, ax=axes[0], ticks=range(4))
         cb.ax.set_yticklabels([p.name.lower() for p in PHASE_COLORS])
-        axes[0].set_title(f"phase, t = {run['time'][k]:.3f} s")
-        for ax, val, label, cmap in ((axes[1], speed, "|v| (m/s)", "viridis"),
-                                     (axes[2], run["pressure"][k], "pressure (Pa)", "coolwarm")):
-            ax.scatter(pos[~fluid, 0], pos[~fluid, 1], c="0.3", s=size, lw=0)
-            sc = ax.scatter(pos[fluid, 0], pos[fluid, 1], c=val[fluid], s=size, lw=0, cmap=cmap)
+        axes[0].set_title("phase")
+        for ax, val, label, cmap, low in ((axes[1], speed, "|v| (m/s)", "viridis", 0.0),
+                                          (axes[2], run["pressure"][k], "pressure (Pa)",
+                                           "coolwarm", None)):
+            ax.scatter(pos[solid, 0], pos[solid, 1], c="0.3", s=size, lw=0)
+            sc = ax.scatter(pos[fluid, 0], pos[fluid, 1], c=val[fluid], s=size, lw=0, cmap=cmap,
+                            vmin=low)
             fig.colorbar(sc, ax=ax, label=label)
+            ax.set_title(label.split(" ")[0])
         for ax in axes:
-            ax.set_aspect("equal")
+            ax.set(aspect="equal", xlim=box[:2], ylim=box[2:])
+        for ax in axes[::cols]:
             ax.set_ylabel("y (m)")
-        axes[-1].set_xlabel("x (m)")
+        for ax in axes[-cols:]:
+            ax.set_xlabel("x (m)")
+        excluded = int((~on[:int(run["attrs"]["n_fluid"])]).sum())
+        gone = f", {excluded} excluded particle(s) not shown" if excluded else ""
+        fig.suptitle(f"t = {run['time'][k]:.3f} s{gone}")
         path = out_dir / f"snapshot_t{run['time'][k]:.3f}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
@@ -82,25 +127,43 @@ def dam_break_curves(run):
     return run["time"], x, hgt, a
 
 
+MIN_POINTS = 2  # data points within the run below which an eq. 26 error is not given
+
+
+def error_label(error: float, n: int) -> str:
+    """"eq. 26 error 4.2 %", or why there is none: a run that stopped (or a short t_end) ends
+    before the data's second point, and an error of one point or none is no figure."""
+    if n < MIN_POINTS or not np.isfinite(error):
+        return f"eq. 26 error n/a: {n} point(s) in the run"
+    return f"eq. 26 error {100 * error:.1f} %"
+
+
 def martin_moyce(run, out_dir, g: float = 9.81):
     """Front Z(T) and residual height H(tau) against Martin & Moyce Tables 2 and 6, with eq. 26;
     the front as run and shifted by the experiment's fixed start lag (data.MM_START_LAG_T)."""
     t, x, hgt, a = dam_break_curves(run)
-    err = data.martin_moyce_errors(t, x, hgt, a=a, g=g)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):  # a stopped run: too few points
+        warnings.simplefilter("ignore", RuntimeWarning)
+        err = data.martin_moyce_errors(t, x, hgt, a=a, g=g)
+    few = dict(front=err["n_front"] < MIN_POINTS, height=err["n_height"] < MIN_POINTS)
+    for key in ("front", "front_raw", "front_shifted", "height"):
+        if few[key.split("_")[0]]:
+            err[key] = float("nan")  # not a number of one point or none: see `error_label`
     T, Z = data.martin_moyce_front()
     tau, H = data.martin_moyce_height()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     lag = err["start_lag_T"]
     ax1.plot(t * np.sqrt(2 * g / a), x / a, "-", c="0.55", lw=1,
-             label=f"sphjax as run (eq. 26 error {100 * err['front_raw']:.1f} %)")
+             label=f"sphjax as run ({error_label(err['front_raw'], err['n_front'])})")
     ax1.plot(np.r_[0.0, t * np.sqrt(2 * g / a) + lag], np.r_[x[0], x] / a, "-",
              label=f"sphjax started dT = {lag:g} later, the experiment's start lag "
-                   f"(eq. 26 error {100 * err['front']:.1f} %)")
+                   f"({error_label(err['front'], err['n_front'])})")
     ax1.plot(T, Z, "ko", mfc="none", label="Martin & Moyce 1952, Table 2")
     ax1.plot(T, 1 + 2 * T, ":", c="0.6", label="Ritter (shallow water) 1 + 2T")
     ax1.set(xlabel="T = t sqrt(2g/a)", ylabel="Z = x / a", xlim=(0, max(T.max(), 3.5) * 1.05),
             ylim=(0.9, Z.max() * 1.3), title="surge front")
-    ax2.plot(t * np.sqrt(g / a), hgt / (2 * a), "-", label=f"sphjax (eq. 26 error {100 * err['height']:.1f} %)")
+    ax2.plot(t * np.sqrt(g / a), hgt / (2 * a), "-",
+             label=f"sphjax ({error_label(err['height'], err['n_height'])})")
     ax2.plot(tau, H, "ko", mfc="none", label="Martin & Moyce 1952, Table 6")
     ax2.set(xlabel="tau = t sqrt(g/a)", ylabel="H = h / (2a)", title="residual column height")
     for ax in (ax1, ax2):
@@ -112,13 +175,24 @@ def martin_moyce(run, out_dir, g: float = 9.81):
     return path, err
 
 
+ENERGY_DECADES = 12  # the log axis of kinetic_energy.png spans at most this below the peak
+
+
 def energy(run, out_dir):
-    """Kinetic energy (eq. 27) of the fluid against time, log scale."""
+    """Kinetic energy (eq. 27) of the fluid against time, log scale down to 1e-12 of its peak
+    (a fluid at rest at t = 0 has E_k ~ 1e-30, which stretched the axis over 30 decades), values
+    below drawn at that floor; a linear axis when E_k is nowhere positive."""
     nf = int(run["attrs"]["n_fluid"])
     m = run["mass"][:nf]
     ek = per_frame(observe.kinetic_energy, run["velocity"][:, :nf], mass=m)
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
-    ax.semilogy(run["time"], np.maximum(ek, 1e-30))
+    peak = float(np.nanmax(ek)) if np.isfinite(ek).any() else 0.0
+    if peak > 0:
+        floor = peak * 10.0 ** -ENERGY_DECADES
+        ax.semilogy(run["time"], np.maximum(ek, floor))
+        ax.set_ylim(max(floor, ek[ek >= floor].min() / 2), peak * 2)
+    else:
+        ax.plot(run["time"], ek)
     ax.set(xlabel="t (s)", ylabel="E_k (J/m)", title="kinetic energy, eq. 27")
     ax.grid(alpha=0.3)
     path = Path(out_dir) / "kinetic_energy.png"
@@ -175,17 +249,24 @@ def sediment(run, stations, profile_times, out_dir, *, h: float):
 
 
 def vectors(run, t, out_dir):
-    """Velocity vectors over the pressure field at time t."""
+    """Velocity vectors over the pressure field at time t (excluded particles left out)."""
     k = _frame_at(run, t)
     nf = int(run["attrs"]["n_fluid"])
     pos, vel, p = run["position"][k], run["velocity"][k], run["pressure"][k]
-    fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
-    sc = ax.scatter(pos[:nf, 0], pos[:nf, 1], c=p[:nf], s=4, cmap="coolwarm", lw=0)
-    ax.scatter(pos[nf:, 0], pos[nf:, 1], c="0.3", s=2, lw=0)
-    step = max(1, nf // 1500)
-    ax.quiver(pos[:nf:step, 0], pos[:nf:step, 1], vel[:nf:step, 0], vel[:nf:step, 1], width=0.0015)
+    on = shown(run, k)
+    fluid = np.flatnonzero(on[:nf])
+    solid = nf + np.flatnonzero(on[nf:])
+    box = tank_box(run)
+    r = (box[3] - box[2]) / (box[1] - box[0])
+    w = min(8.0, 5.5 / r)  # the panel's width, in: the figure sized to it (aspect equal)
+    fig, ax = plt.subplots(figsize=(w + 1.8, w * r + 0.9), constrained_layout=True)
+    size = max(0.05, (0.6 * float(run["attrs"]["dp"]) * w * 72 / (box[1] - box[0])) ** 2)
+    sc = ax.scatter(pos[fluid, 0], pos[fluid, 1], c=p[fluid], s=size, cmap="coolwarm", lw=0)
+    ax.scatter(pos[solid, 0], pos[solid, 1], c="0.3", s=size, lw=0)
+    arrows = fluid[::max(1, len(fluid) // 1500)]
+    ax.quiver(pos[arrows, 0], pos[arrows, 1], vel[arrows, 0], vel[arrows, 1], width=0.0015)
     fig.colorbar(sc, ax=ax, label="pressure (Pa)")
-    ax.set(aspect="equal", xlabel="x (m)", ylabel="y (m)",
+    ax.set(aspect="equal", xlim=box[:2], ylim=box[2:], xlabel="x (m)", ylabel="y (m)",
            title=f"velocity and pressure, t = {run['time'][k]:.3f} s")
     path = Path(out_dir) / f"vectors_t{run['time'][k]:.3f}.png"
     fig.savefig(path, dpi=120)

@@ -4,6 +4,7 @@ list for overflow (reallocate with more room and redo the chunk), stops on insta
 step, time and particle, hands every finished frame to a callback, and reports progress."""
 from __future__ import annotations
 
+import collections
 import functools
 import sys
 import time as _time
@@ -26,8 +27,9 @@ SAVE_NEIGHBORS = jax.checkpoint_policies.save_only_these_names(NEIGHBORS)
 class Unstable(RuntimeError):
     """The run left the stable regime; the message names step, time, particle and the fix.
     exclusions: the particles excluded before it stopped (`simulate`'s records; none when
-    exclusion is off)."""
+    exclusion is off). member: the ensemble member that stopped the batch (None: a run)."""
     exclusions = ()
+    member = None
 
 
 def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpoint=False):
@@ -130,10 +132,31 @@ def describe_bad(scene, particles, index: int, step_no: int, t: float, at) -> st
     phase = Phase(int(particles.phase[i])).name.lower()
     out = np.isfinite(x + y) and not inside_tank(x, y, scene.tank, scene.dp)
     left = "has left the tank and " if out else ""
+    top = _above_top(scene, x, y)
     return (f"unstable at step {step_no} (t = {t:.5f} s): particle {i} ({phase}) at "
             f"x = {x:.4g} m, y = {y:.4g} m {left}has |v| = {speed:.4g} m/s, "
-            f"rho/rho0 = {rho / particles.rho0[i]:.4g}; lower `cfl` (now {scene.cfl}) or dp, "
-            f"or raise `c0`/`alpha`")
+            f"rho/rho0 = {rho / particles.rho0[i]:.4g}; {advice(scene, int(top), int(not top))}")
+
+
+def _above_top(scene, x, y) -> bool:
+    """Out through the tank's open top (not through a wall or the floor): a splash, which a
+    taller tank keeps, not a sign of a time step that is too long."""
+    return bool(scene.tank is not None and np.isfinite(x + y) and y >= scene.tank[1]
+                and inside_tank(x, 0.0, scene.tank, scene.dp))
+
+
+def advice(scene, top: int, rest: int) -> str:
+    """What to change after a stop with `top` bad particles out through the tank's open top
+    (a taller tank) and `rest` others (a shorter time step or more damping)."""
+    fixes = []
+    if top:
+        who = ("the particle" if top + rest == 1 else f"all {top}" if not rest
+               else f"{top} of the {top + rest}")
+        fixes.append(f"raise `tank.height` (now {scene.tank[1]:g} m: the tank has no lid and "
+                     f"{who} left through its top)")
+    if rest or not top:
+        fixes.append(f"lower `cfl` (now {scene.cfl}) or dp, or raise `c0`/`alpha`")
+    return "; ".join(fixes)
 
 
 def simulate(scene, particles, params, *, step=None, on_frame: Callable | None = None,
@@ -170,8 +193,9 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     exclusions = []
     t_start = _time.perf_counter()
     run_s = 0.0
+    rate = Rate(scene)
     for k in range(1, scene.n_frames + 1):
-        t0 = _time.perf_counter()
+        t0, realloc0 = _time.perf_counter(), n_realloc
         for attempt in range(1, MAX_REALLOCATIONS + 2):
             new, new_nbrs, rep, samples = chunk(state, params, nbrs)
             bad_step = int(rep["first_bad_step"])
@@ -194,6 +218,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             compile_s = dt_chunk
         else:
             run_s += dt_chunk
+        rate.add(k, dt_chunk, recompiled=n_realloc > realloc0)
         if bad_step >= 0 and "excluded" not in rep:
             if on_probes:  # the steps before the bad one are kept
                 _hand_probes(on_probes, scene, k, samples, bad_step)
@@ -215,7 +240,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         if on_frame:
             on_frame(k, state)
         if progress:
-            _progress(scene, k, run_s, t_start, stream, excluded=len(exclusions))
+            _progress(scene, k, rate, t_start, stream, excluded=len(exclusions))
     n_steps = scene.n_frames * scene.steps_per_frame
     timed_steps = max(n_steps - scene.steps_per_frame, 1)
     if progress:
@@ -245,30 +270,58 @@ def _record_exclusions(scene, particles, excluded, records, frame, bad_step, str
     if len(records) > limit:
         first = next(r for r in records if r["particle"] == int(np.nanargmin(ex["time"])))
         step_no = (frame - 1) * scene.steps_per_frame + bad_step + 1
+        top = sum(_above_top(scene, r["x"], r["y"]) for r in records)
         stop = Unstable(
             f"unstable at step {step_no} (t = {step_no * scene.dt:.5f} s): particle "
             f"{first['particle']} ({first['phase']}) at x = {first['x']:.4g} m, y = "
             f"{first['y']:.4g} m has |v| = {first['speed']:.4g} m/s, rho/rho0 = "
             f"{first['rho_ratio']:.4g}, the first of {len(records)} fluid particles excluded, "
             f"more than stop_after_excluded = {scene.stop_after_excluded:g} of {scene.n_fluid}; "
-            f"lower `cfl` "
-            f"(now {scene.cfl}) or dp, or raise `c0`/`alpha`")
+            f"{advice(scene, top, len(records) - top)}")
         stop.exclusions = list(records)
         raise stop
 
 
-def _progress(scene, k, run_s, t_start, stream, *, excluded=0):
-    """One \\r-rewritten line: simulated time, frame, steps/s and ETA. The first frame includes
-    compilation and has no rate yet: it says so (with its time) instead of a NaN rate."""
+class Rate:
+    """Steps/s over the last `window` frames that ran compiled programs only. The first frame
+    compiles, and a frame whose neighbour list was reallocated runs its chunk twice and
+    recompiles it: counted in, the lab case at gate.speed = 60 showed 47 steps/s after its
+    overflow at frame 4, for ~900. A larger list also makes every later step dearer (the same
+    run: ~920 steps/s before, 400-480 after), which a rate over the whole run is slow to see."""
+
+    def __init__(self, scene, frames=0, seconds=0.0, window=5):
+        self.steps_per_frame = scene.steps_per_frame
+        self.recent = collections.deque([(frames, seconds)] if frames else [], maxlen=window)
+
+    def add(self, k, seconds, *, recompiled=False):
+        if k > 1 and not recompiled:
+            self.recent.append((1, seconds))
+
+    @property
+    def steps_per_s(self):
+        seconds = sum(s for _, s in self.recent)
+        return (sum(f for f, _ in self.recent) * self.steps_per_frame / seconds
+                if seconds > 0 else None)
+
+
+def _progress(scene, k, rate, t_start, stream, *, excluded=0, members=0):
+    """One \\r-rewritten line: simulated time, frame, steps/s and ETA (`Rate`; a float: the
+    seconds of frames 2..k). Until a frame has run without compiling there is no rate: the line
+    says "compiling" (with the time so far) instead of a NaN rate. members: an ensemble's."""
     t_sim = k * scene.steps_per_frame * scene.dt
     t_end = scene.n_frames * scene.steps_per_frame * scene.dt
-    if run_s > 0:
-        steps_per_s = (k - 1) * scene.steps_per_frame / run_s
+    if not isinstance(rate, Rate):  # the seconds of frames 2..k, none recompiled
+        rate = Rate(scene, k - 1, rate)
+    steps_per_s = rate.steps_per_s
+    if steps_per_s:
         eta = (scene.n_frames - k) * scene.steps_per_frame / steps_per_s
-        rate = f"{steps_per_s:,.0f} steps/s  ETA {eta:,.0f} s"
+        speed = f"{steps_per_s:,.0f} steps/s  ETA {eta:,.0f} s"
     else:
-        rate = f"compiling + first frame: {_time.perf_counter() - t_start:.1f} s"
-    line = f"t = {t_sim:.3f}/{t_end:.3f} s  frame {k}/{scene.n_frames}  {rate}"
+        what = "compiling + first frame" if k == 1 else "recompiled after a reallocation"
+        speed = f"{what}: {_time.perf_counter() - t_start:.1f} s"
+    line = f"t = {t_sim:.3f}/{t_end:.3f} s  frame {k}/{scene.n_frames}  {speed}"
+    if members:
+        line += f"  {members} members"
     if excluded:
         line += f"  excluded {excluded}"
     print(f"\r{line:<72}", end="", file=stream, flush=True)

@@ -131,7 +131,7 @@ def test_sphjax_run_refuses_a_gate_through_the_water_without_a_folder(tmp_path, 
 
 
 def test_a_shortened_run_read_back_from_its_attributes_still_validates():
-    """`sphjax plot` re-validates a run's config from run.h5 (case.of_run, io.config_of)."""
+    """`sphjax plot` re-validates a run's config from run.h5 (case.of_run)."""
     text = (Path(__file__).parents[2] / "cases" / "lab_gate.toml").read_text()
     cfg = case.of_run(dict(case=text, overrides=" ".join(GATE)))
     assert cfg["t_end"] == 0.02
