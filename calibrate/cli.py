@@ -277,8 +277,11 @@ def main(args) -> int:
     if args.landscape:
         res["landscape"] = fit.landscape(res["fitted"], factor=args.landscape_factor,
                                          n=args.landscape, log=log)
+    res["bounds"] = [[math.exp(float(a)), math.exp(float(b))]  # the last stage's box
+                     for a, b in zip(fit.lo, fit.hi)]
     res["identifiability"] = report.identifiability(names, res["fitted"],
-                                                    res["standard_errors"], res["correlation"])
+                                                    res["standard_errors"], res["correlation"],
+                                                    bounds=res["bounds"])
     out.mkdir(parents=True, exist_ok=True)  # only now: a refused or failed fit leaves none
     (out / "calibration.json").write_text(json.dumps(json_ready(res), indent=2, allow_nan=False))
     plots.all(res, obs, out)

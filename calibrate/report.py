@@ -5,9 +5,23 @@ from __future__ import annotations
 import math
 
 
-def identifiability(names, fitted, standard_errors, correlation) -> list[str]:
+AT_BOUND = 1e-3  # relative distance to a bound within which a fitted value sits on it
+
+
+def identifiability(names, fitted, standard_errors, correlation, bounds=None) -> list[str]:
+    """One line per parameter (how well the data determine it) and per strongly correlated
+    pair. bounds: [[lo, hi]] per name; a value on a bound is said to be there (the fit was
+    stopped by the box, not by the data, and a Gauss-Newton standard error assumes no box)."""
     lines = []
-    for n, v, s in zip(names, fitted, standard_errors):
+    for k, (n, v, s) in enumerate(zip(names, fitted, standard_errors)):
+        lo, hi = bounds[k] if bounds is not None else (None, None)
+        side = ("upper" if hi is not None and v >= hi * (1 - AT_BOUND) else
+                "lower" if lo is not None and v <= lo * (1 + AT_BOUND) else None)
+        if side:
+            lines.append(f"{n} = {v:.4g}: at its {side} bound (the box {lo:.4g}..{hi:.4g}): the "
+                         f"fit stopped there, not where the data put it, and its standard error "
+                         f"means nothing; widen it with --bounds {n}=LO:HI")
+            continue
         if s is None or not math.isfinite(s) or v == 0:
             lines.append(f"{n} = {v:.4g}: its uncertainty is undefined (the data give no "
                          f"information on it at the fitted point)")

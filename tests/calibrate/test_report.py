@@ -1,0 +1,25 @@
+"""The fit's closing words: a parameter that ends on its bound is said to be there, not
+reported as determined by the data (a Gauss-Newton standard error knows no box)."""
+from calibrate import report
+
+NAMES = ["sediment.K", "sediment.n", "sediment.tau_B"]
+BOUNDS = [[1.0, 50.0], [0.5, 1.5], [0.0005, 5.0]]
+
+
+def test_a_value_on_its_bound_is_reported_there_with_the_flag_that_widens_it():
+    # the plain Birnbaum fit of 2026-12-21 ended so: tau_y on its default upper bound, its
+    # standard error 3 % ("well determined" before)
+    lines = report.identifiability(NAMES, [15.65, 1.164, 4.99999], [0.4, 0.018, 0.17],
+                                   [[1, 0, -0.71], [0, 1, 0], [-0.71, 0, 1]], bounds=BOUNDS)
+    assert lines[0].endswith("well determined by the data")
+    assert "at its upper bound" in lines[2] and "--bounds sediment.tau_B=LO:HI" in lines[2]
+    assert "well determined" not in lines[2]
+    low = report.identifiability(NAMES[:1], [1.0], [0.01], [[1.0]], bounds=BOUNDS[:1])
+    assert "at its lower bound" in low[0]
+
+
+def test_inside_the_box_the_words_follow_the_standard_error():
+    lines = report.identifiability(NAMES[:2], [10.0, 1.0], [3.0, 0.9], [[1, 0.95], [0.95, 1]],
+                                   bounds=BOUNDS[:2])
+    assert "loosely determined" in lines[0] and "NOT determined" in lines[1]
+    assert "correlated (r = +0.95)" in lines[2] and "a combination of them" in lines[2]
