@@ -4,6 +4,7 @@ run.h5 and summary.json.
 
     python benchmarks/density_diffusion.py [--parts still two_phase lobovsky lobovsky_fine
                                             dam_break lab] [--integrators predictor_corrector verlet]
+                                           [--diffusions none molteni fourtakas]
                                            [--fine fourtakas:verlet none:verlet] [--reuse]
                                            [--set KEY=VALUE ...]
                                            [--out runs/density_diffusion]
@@ -149,8 +150,8 @@ def read(out: Path, rec):
     return io.read_run(out / "run.h5") if (out / "run.h5").exists() else None
 
 
-def combos(integrators):
-    return [(d, i) for i in integrators for d in DIFFUSIONS]
+def combos(integrators, diffusions=DIFFUSIONS):
+    return [(d, i) for i in integrators for d in diffusions]
 
 
 def main():
@@ -158,6 +159,7 @@ def main():
     ap.add_argument("--parts", nargs="+", default=["still", "two_phase", "dam_break", "lab", "lobovsky",
                                                    "lobovsky_fine"])
     ap.add_argument("--integrators", nargs="+", default=["predictor_corrector", "verlet"])
+    ap.add_argument("--diffusions", nargs="+", default=list(DIFFUSIONS), choices=DIFFUSIONS)
     ap.add_argument("--fine", nargs="+", default=["fourtakas:verlet", "none:verlet"],
                     help="diffusion:integrator pairs for the dp 0.005 Lobovsky runs")
     ap.add_argument("--reuse", action="store_true")
@@ -187,7 +189,7 @@ def main():
         emit(row)
 
     if "still" in a.parts:
-        for diff, integ in combos(a.integrators):
+        for diff, integ in combos(a.integrators, a.diffusions):
             row, run = go("still_tank", 0.02, diff, integ, ["t_end=2.0", "output_interval=0.01"], "still")
             if run is not None and len(run["time"]) > 1:
                 row.update(still_tank_figures(run, depth=0.5, length=0.5, dp=row["dp"]))
@@ -197,7 +199,7 @@ def main():
             else:
                 add(row, "")
     if "two_phase" in a.parts:
-        for diff, integ in combos(a.integrators):
+        for diff, integ in combos(a.integrators, a.diffusions):
             row, run = go("still_tank_two_phase", 0.01, diff, integ, ["t_end=2.0"], "two_phase")
             if run is not None and len(run["time"]) > 1:
                 row["interface_drift_mm"] = interface_drift_mm(run)
@@ -205,7 +207,7 @@ def main():
             else:
                 add(row, "")
     if "dam_break" in a.parts:
-        for diff, integ in combos(a.integrators):
+        for diff, integ in combos(a.integrators, a.diffusions):
             # at the paper's cfl 0.25 (the case ships 0.4, which needs diffusion)
             row, _ = go("dam_break", 0.04, diff, integ, ["cfl=0.25"], "dam_break")
             s = json.loads((out_dir("dam_break", diff, integ) / "done.json").read_text())["summary"]
@@ -221,7 +223,7 @@ def main():
         ref_row, ref_run = go("lab_gate", 0.01, "none", "predictor_corrector", ["t_end=0.4"], "lab_ref")
         add(ref_row, "reference")
         t_ref, h_ref = lab_heights(ref_run)
-        for diff, integ in combos(a.integrators):
+        for diff, integ in combos(a.integrators, a.diffusions):
             row, run = go("lab_gate", 0.02, diff, integ, ["t_end=0.4"], "lab")
             if run is not None and len(run["time"]) > 1:
                 t, h = lab_heights(run)
@@ -233,7 +235,7 @@ def main():
                          f"x = 0.14 m {100 * row['error_x0.14']:.1f} %")
             else:
                 add(row, "")
-    lob = [(0.01, d, i, "lobovsky") for d, i in combos(a.integrators)] if "lobovsky" in a.parts else []
+    lob = [(0.01, d, i, "lobovsky") for d, i in combos(a.integrators, a.diffusions)] if "lobovsky" in a.parts else []
     if "lobovsky_fine" in a.parts:
         lob += [(0.005, *pair.split(":"), "lobovsky_fine") for pair in a.fine]
     for dp, diff, integ, tag in lob:

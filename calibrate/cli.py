@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from sphjax.case import CaseError
+from sphjax.cli import check_out, json_ready  # --out and calibration.json as a run's
 
 
 def add_parser(sub):
@@ -107,20 +108,6 @@ def check_numbers(args):
                         f"the gradients are cut at)")
 
 
-def check_out(text) -> Path | None:
-    """--out as a directory that can be made: refused now, not after the fit, when the empty
-    name or a file on its path would end in a traceback."""
-    if text is None:
-        return None
-    if not text.strip():
-        raise CaseError(f"--out {text!r}: expected a directory name")
-    path = Path(text)
-    existing = next(q for q in (path, *path.parents) if q.exists())  # "." at worst
-    if not existing.is_dir():
-        raise CaseError(f"--out {text!r}: {str(existing)!r} is a file; expected a directory")
-    return path
-
-
 def parse_horizon(text, t_last):
     """--horizon T1,T2,... -> increasing times in (0, t_last), the last observation's time."""
     if text is None:
@@ -143,17 +130,6 @@ def check_landscape(n, factor, names):
                         f"{','.join(names)})")
     if not 1 < factor < math.inf:
         raise CaseError(f"--landscape-factor {factor:g}: expected a factor > 1")
-
-
-def json_ready(x):
-    """NaN and inf (a singular covariance, a failed landscape member) as null: strict JSON."""
-    if isinstance(x, dict):
-        return {k: json_ready(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [json_ready(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def next_jacobian(jacobian, why, res, label):

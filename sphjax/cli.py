@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
@@ -14,12 +16,43 @@ def _run(args) -> int:
     from . import case
 
     cfg = case.load(args.case, args.set)  # validates everything before any JAX work
+    out = check_out(args.out, f"runs/{cfg['name']}")
     for warning in case.warnings(cfg):
         print(warning, file=sys.stderr)
-    out = Path(args.out or f"runs/{cfg['name']}")
     out.mkdir(parents=True, exist_ok=True)
     run_case(cfg, out, progress=not args.quiet)
     return 0
+
+
+def check_out(text, default: str | None = None) -> Path | None:
+    """--out (without it, `default`) as a directory that can be made or written into: refused
+    now, not after the run, when the empty name (once taken for the default) or a file on its
+    path would end in a traceback (as `sphjax calibrate`'s --out, calibrate/cli.py)."""
+    if text is None and default is None:
+        return None
+    shown = f"--out {text!r}" if text is not None else f"--out (default {default!r})"
+    path = Path(default if text is None else text)
+    if text is not None and not text.strip():
+        raise CaseError(f"{shown}: expected a directory name")
+    existing = next(q for q in (path, *path.parents) if q.exists() or q.is_symlink())
+    if not existing.is_dir():
+        raise CaseError(f"{shown}: {str(existing)!r} is a file, not a directory; expected a "
+                        f"directory (made if missing)")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise CaseError(f"{shown}: the directory {str(existing)!r} is not writable")
+    return path
+
+
+def json_ready(x):
+    """NaN and inf as null (a one-frame run's rate, a short run's eq. 26 error): strict JSON,
+    which json.dumps's NaN is not."""
+    if isinstance(x, dict):
+        return {k: json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_ready(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 def run_case(cfg, out: Path, *, progress=True) -> dict:
@@ -60,16 +93,26 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
               f"{summary['worst_dt_ratio']:.2f}x during the run; lower `dt_margin` (now "
               f"{cfg['dt_margin']}: dt is that fraction of the bound at t = 0)", file=sys.stderr)
     summary.update(plot_dir(out, cfg))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"{summary['steps']} steps in {summary['wall_s']:.1f} s "
-          f"({summary['particle_steps_per_s']:.3g} fluid particle-steps/s after the first "
-          f"frame, which includes compilation: {summary['first_chunk_s']:.1f} s)", file=sys.stderr)
+    (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2, allow_nan=False))
+    print(f"{summary['steps']} steps in {summary['wall_s']:.1f} s ({_rate(summary)})",
+          file=sys.stderr)
     if "martin_moyce_front_error" in summary:
         print(f"Martin & Moyce eq. 26 error: front {_percent(summary['martin_moyce_front_error'])} "
               f"against Table 2 shifted by the experiment's start lag dT = "
               f"{summary['martin_moyce_start_lag_T']:g} (raw {_percent(summary['martin_moyce_front_error_raw'])}), "
               f"residual height {_percent(summary['martin_moyce_height_error'])}", file=sys.stderr)
     return summary
+
+
+def _rate(summary) -> str:
+    """The rate after the first frame, or why there is none: a run of one frame has no frame
+    that ran without compiling (rollout.simulate's rate is then NaN)."""
+    rate, first = summary["particle_steps_per_s"], summary["first_chunk_s"]
+    if not math.isfinite(rate):
+        return (f"no particle-steps/s: the rate needs more than one frame, as the first "
+                f"includes compilation: {first:.1f} s")
+    return (f"{rate:.3g} fluid particle-steps/s after the first frame, which includes "
+            f"compilation: {first:.1f} s")
 
 
 def _percent(error: float) -> str:
@@ -85,9 +128,15 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
     """Write the default pictures of a run directory; returns the figures measured."""
     from . import case, io, plot
 
-    run = io.read_run(out / "run.h5")
+    path = out / "run.h5"
+    run = io.read_run(path)  # a file that is not a run's: one line naming it
+    if not len(run["time"]):
+        raise CaseError(f"{path}: no frames (/time is empty): the run stopped before its first "
+                        f"frame")
     if cfg is None:
-        cfg = case.of_run(run["attrs"])
+        cfg = _config_of_run(path, run["attrs"])
+    if times:
+        check_times(times, run["time"], path)
     times = times or cfg["plot.times"] or list(run["time"][:: max(1, len(run["time"]) // 4)])
     plot.snapshots(run, times, out)
     plot.energy(run, out)
@@ -111,22 +160,51 @@ def plot_dir(out: Path, cfg=None, times=None) -> dict:
     return figures
 
 
+def _config_of_run(path, attrs) -> dict:
+    """The validated config a run was made with (case.of_run), or one line naming the file: a
+    run.h5 without its case, or whose case is not valid TOML or not a valid case."""
+    import tomllib
+
+    from . import case, io
+
+    for name, what in (("case", "the case file's text"), ("overrides", "the --set overrides")):
+        if name not in attrs:
+            raise CaseError(f"{path}: no `{name}` attribute ({what}); {io.RUN_FILE}")
+    try:
+        return case.of_run(attrs)
+    except (tomllib.TOMLDecodeError, TypeError) as e:
+        raise CaseError(f"{path}: the `case` attribute is not valid TOML ({e})") from None
+    except CaseError as e:
+        raise CaseError(f"{path}: the run's case is refused: {e}") from None
+
+
+TIME_SLACK = 1e-6  # s: a time typed from a snapshot's name (3 decimals) is still in the run
+
+
+def check_times(times, frames, path):
+    """--times inside the run's frames: the nearest frame of a time outside them (before t = 0,
+    after a stopped run's last frame, NaN) would be plotted under that frame's time."""
+    first, last = float(frames[0]), float(frames[-1])
+    for t in times:
+        if not first - TIME_SLACK <= t <= last + TIME_SLACK:  # NaN fails both
+            raise CaseError(f"--times {t:g}: expected times within the run's {len(frames)} "
+                            f"frame(s), t = {first:g}..{last:g} s ({path})")
+
+
 def _ensemble(args) -> int:
     from . import distributed
 
+    out = check_out(args.out)  # the default, runs/<name>_ensemble, once the case is read
     # before anything computes; several processes: the same command in each (README)
     distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     if args.coordinator is None:
         distributed.cpu_devices()  # one process: a CPU device per core, a share of members each
     from . import case, ensemble
 
-    varies = [ensemble.parse_vary(v) for v in args.vary]
-    if not varies:
-        raise CaseError("--vary: give at least one, e.g. --vary gate.speed=0.2:1.2:8")
-    cfgs, keys, grid = ensemble.members(args.case, args.set, varies)
+    cfgs, keys, grid = ensemble.members(args.case, args.set, ensemble.parse_varies(args.vary))
+    out = out or check_out(None, f"runs/{cfgs[0]['name']}_ensemble")
     for warning in case.warnings(cfgs[0]):
         print(warning, file=sys.stderr)
-    out = Path(args.out or f"runs/{cfgs[0]['name']}_ensemble")
     run_ensemble(cfgs, keys, grid, out, progress=not args.quiet)
     return 0
 
@@ -180,7 +258,7 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
     writer.close()
     summary.update(_ensemble_pictures(cfgs[0], out))
     summary.update(keys=keys, values=grid.tolist())
-    (out / "ensemble.json").write_text(json.dumps(summary, indent=2))
+    (out / "ensemble.json").write_text(json.dumps(json_ready(summary), indent=2, allow_nan=False))
     print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
           f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s); process 0 ran "
           f"members {local}", file=sys.stderr)

@@ -21,10 +21,9 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import case, neighbors
+from . import case, neighbors, rollout
 from .case import CaseError
-from .rollout import (MAX_REALLOCATIONS, Rate, Unstable, _progress, describe_bad,
-                      initial_state, scan_steps)
+from .rollout import Rate, Unstable, _progress, describe_bad, initial_state, scan_steps
 from .step import make_step, neighbor_search
 
 # case key -> Params field
@@ -50,6 +49,8 @@ def parse_vary(spec: str) -> tuple[str, list[float]]:
         if ":" in text:
             parts = text.split(":")
             log = parts[0] == "log"
+            if len(parts) != 3 + log:  # a fourth number is not ignored: it may be a typo
+                raise ValueError
             a, b, n = (float(parts[log]), float(parts[1 + log]), int(parts[2 + log]))
             if n < 1 or (log and (a <= 0 or b <= 0)):
                 raise ValueError
@@ -60,6 +61,20 @@ def parse_vary(spec: str) -> tuple[str, list[float]]:
         raise CaseError(f"--vary {spec!r}: expected a:b:n (n >= 1), log:a:b:n (a, b > 0) or "
                         f"v1,v2,...") from None
     return key, [float(v) for v in values]
+
+
+def parse_varies(specs) -> list[tuple[str, list[float]]]:
+    """Every --vary, each key once: a second --vary of a key would make a product of the key
+    with itself, its members each run with only one of their two values."""
+    varies = [parse_vary(v) for v in specs]
+    if not varies:
+        raise CaseError("--vary: give at least one, e.g. --vary gate.speed=0.2:1.2:8")
+    keys = [k for k, _ in varies]
+    for key in keys:
+        if keys.count(key) > 1:
+            raise CaseError(f"--vary {key}: given {keys.count(key)} times; give all its values "
+                            f"in one, e.g. --vary {key}=v1,v2,v3")
+    return varies
 
 
 def members(cfg_source, overrides, varies) -> tuple[list[dict], list[str], np.ndarray]:
@@ -79,11 +94,21 @@ def batch(cfgs):
         same = s == scene and all(np.array_equal(getattr(p, f), getattr(particles, f))
                                   for f in ("position", "density", "mass", "phase"))
         if not same:
-            raise CaseError("the varied keys change the compiled scene (time step or initial "
-                            "particles), e.g. c0 or sediment.mu_max through the viscous limit: "
-                            "vary only parameters that leave dt and the particles unchanged")
+            raise CaseError(_scene_change(cfgs[0], c, scene, s))
     params = jax.tree.map(lambda *xs: jnp.stack(xs), *[b[2] for b in built])
     return scene, particles, params
+
+
+def _scene_change(first, other, scene, other_scene) -> str:
+    """The refusal of two members that need two compiled scenes, naming the varied keys and
+    the two members' values of them."""
+    keys = [k for k in PARAM_KEYS if other.get(k) != first.get(k)]
+    values = lambda c: ", ".join(f"{k} = {c[k]:g}" for k in keys)  # noqa: E731
+    what = (f"dt = {scene.dt:.3g} s against {other_scene.dt:.3g} s" if other_scene.dt != scene.dt
+            else "their initial particles differ")
+    return (f"--vary {', '.join(keys)}: {values(first)} and {values(other)} change the compiled "
+            f"scene ({what}); vary only parameters that leave dt and the initial particles "
+            f"unchanged (c0 sets both, sediment.mu_max dt through the viscous limit)")
 
 
 def ensemble_mesh():
@@ -169,7 +194,8 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     state0 = initial_state(scene, particles).replace(active=None)
     states = shard(_stack(state0, n_pad), mesh)
     params = shard(_pad(params, n_pad), mesh)
-    nbrs = shard(_stack(search.allocate(state0.position), n_pad), mesh)
+    shared = search.allocate(state0.position)  # one member's list, for all of them
+    nbrs = shard(_stack(shared, n_pad), mesh)
     # one-evaluation schemes: each member's rates at t = 0, with the list allocated at its start
     prime = per_device(functools.partial(step.prime, fresh=True))
     states0, states = states, prime(states, params, nbrs)
@@ -179,28 +205,28 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     rate, talk = Rate(scene), progress and rank0
     for k in range(1, scene.n_frames + 1):
         t0, realloc0 = _time.perf_counter(), n_realloc
-        for attempt in range(1, MAX_REALLOCATIONS + 2):
+        for attempt in range(1, rollout.MAX_REALLOCATIONS + 2):  # read now: one setting
             new, new_nbrs, rep = chunk(states, params, nbrs)
             rep = to_host(rep)
             if not rep["overflow"].any():
                 break
-            if attempt > MAX_REALLOCATIONS:
-                raise RuntimeError("neighbour list still overflows after reallocations")
-            # one member's list for all (each rebuilds from it where it has moved past the skin)
             worst = int(np.argmax(rep["occupancy"]))
+            if attempt > rollout.MAX_REALLOCATIONS:
+                raise rollout.overflow_stop(scene, k, shared, attempt - 1, member=worst)
+            # one member's list for all (each rebuilds from it where it has moved past the skin)
             if neighbors.sublists_only(rep["overflow"]):  # K and the cell list were enough
-                one = search.grow_sublists(jax.tree.map(lambda a: jnp.asarray(a[worst]),
-                                                        to_host(nbrs)))
+                shared = search.grow_sublists(jax.tree.map(lambda a: jnp.asarray(a[worst]),
+                                                           to_host(nbrs)))
             else:
-                one = search.allocate(jnp.asarray(to_host(states.position)[worst]),
-                                      extra_capacity=8 * attempt)
-            nbrs = shard(_stack(one, n_pad), mesh)
+                shared = search.allocate(jnp.asarray(to_host(states.position)[worst]),
+                                         extra_capacity=8 * attempt)
+            nbrs = shard(_stack(shared, n_pad), mesh)
             if k == 1:
                 states = prime(states0, params, nbrs)
             n_realloc += 1
             if talk:  # as rollout.simulate says it: an overflow is never silent
                 print(f"\nneighbour list overflow at frame {k} (member {worst}): reallocated "
-                      f"with {neighbors.describe(one)} for all members, redoing the chunk",
+                      f"with {neighbors.describe(shared)} for all members, redoing the chunk",
                       file=stream)
         dt_chunk = _time.perf_counter() - t0
         if first_s is None:

@@ -26,6 +26,7 @@ import h5py
 import numpy as np
 
 from .physics import eos
+from .schema import CaseError
 
 FIELDS = {"position": 2, "velocity": 2, "density": 0, "pressure": 0}
 
@@ -167,15 +168,50 @@ def write_xdmf(h5_path, times, n: int):
 
 def read_run(path) -> dict:
     """Every dataset of a run file as numpy arrays, plus the root attributes under 'attrs'.
-    The positions of particles excluded in a frame (`/active` 0) read as NaN."""
-    with h5py.File(path, "r") as f:
-        out = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
-        out["attrs"] = dict(f.attrs)
-        if "active" in out:  # excluded particles: NaN positions, which observe.py ignores
-            gone = out["active"] == 0
-            out["position"] = np.where(gone[..., None], np.nan, out["position"])
-        if "probes" in f:
-            out["probes"] = _read_probes(f["probes"])
+    The positions of particles excluded in a frame (`/active` 0) read as NaN. A file that is
+    not a run's (not HDF5, truncated, a dataset or attribute missing) is a one-line CaseError
+    naming it, not h5py's OSError or a KeyError deep in the plots."""
+    try:
+        with h5py.File(path, "r") as f:
+            _check_layout(f, path)
+            return _read(f)
+    except OSError as e:  # h5py's reason is the text in its message's parentheses
+        reason = str(e).partition("(")[2].rstrip(")") or str(e)
+        if Path(path).is_file() and Path(path).stat().st_size == 0:
+            reason = "the file is empty"
+        raise CaseError(f"{path}: cannot be read as HDF5 ({reason}); {RUN_FILE}") from None
+
+
+RUN_FILE = "expected the run.h5 that `sphjax run` writes"
+RUN_ATTRS = ("dp", "n_fluid")  # what the plots read besides the datasets
+
+
+def _check_layout(f, path):
+    """The datasets and attributes of the layout above, with one frame count and one particle
+    count between them."""
+    for name in ("time", *FIELDS, "phase", "mass"):
+        if not isinstance(f.get(name), h5py.Dataset):
+            raise CaseError(f"{path}: no /{name} dataset; {RUN_FILE} (/time, "
+                            f"/{', /'.join(FIELDS)}, /phase, /mass)")
+    for name in RUN_ATTRS:
+        if name not in f.attrs:
+            raise CaseError(f"{path}: no `{name}` attribute; {RUN_FILE}")
+    frames, n = f["time"].shape[0], f["phase"].shape[0]
+    for name in [*FIELDS, *(["active"] if "active" in f else [])]:  # (F, N, ...) each
+        if f[name].shape[:2] != (frames, n):
+            raise CaseError(f"{path}: /{name} has shape {f[name].shape}, not ({frames}, {n}, "
+                            f"...) as /time ({frames} frames) and /phase ({n} particles); "
+                            f"{RUN_FILE}")
+
+
+def _read(f) -> dict:
+    out = {k: f[k][()] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
+    out["attrs"] = dict(f.attrs)
+    if "active" in out:  # excluded particles: NaN positions, which observe.py ignores
+        gone = out["active"] == 0
+        out["position"] = np.where(gone[..., None], np.nan, out["position"])
+    if "probes" in f:
+        out["probes"] = _read_probes(f["probes"])
     return out
 
 

@@ -32,6 +32,27 @@ class Unstable(RuntimeError):
     member = None
 
 
+class Overflow(Unstable):
+    """The neighbour list still overflowed after MAX_REALLOCATIONS reallocations in one frame:
+    the run cannot go on, so it stops as an unstable one does (its frames kept)."""
+
+
+def overflow_stop(scene, frame: int, nbrs, reallocations: int, member=None) -> Overflow:
+    """The stop of frame `frame`, whose list still overflows at nbrs's room (the last one
+    allocated for it) after `reallocations` tries. A list that outgrows 8 more slots per
+    reallocation is packing particles ever closer: an instability starting, more often than
+    too little room at the start."""
+    who = "" if member is None else f"member {member}: "
+    stop = Overflow(
+        f"{who}neighbour list still overflows at frame {frame} (t = "
+        f"{frame * scene.steps_per_frame * scene.dt:.5f} s) after {reallocations} "
+        f"reallocation(s), at {neighbors.describe(nbrs)}; raise "
+        f"`neighbors.capacity_multiplier` (now {scene.capacity_multiplier:g}, at most 4), or, "
+        f"as particles are packing closer, lower `cfl` (now {scene.cfl}) or dp")
+    stop.member = member
+    return stop
+
+
 def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpoint=False):
     """Run `n_steps` steps with lax.scan. Returns ((state, nbrs, report), observations).
 
@@ -168,7 +189,8 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     (`sphjax.probes.recorder` builds both and keeps every k-th step).
 
     Returns a summary dict (steps, wall time, particle-steps/s, worst dt ratio, reallocations).
-    Raises Unstable (frames already handed to on_frame are kept by the caller).
+    Raises Unstable (its subclass Overflow: a neighbour list that cannot be made to fit);
+    frames already handed to on_frame are kept by the caller.
     nbrs: a neighbour list to start from (default: allocated from the initial state).
     """
     from .step import make_step, neighbor_search
@@ -204,8 +226,9 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             if not neighbors.overflowed(new_nbrs) or (bad_step >= 0 and attempt > 1):
                 break
             if attempt > MAX_REALLOCATIONS:
-                raise RuntimeError(f"neighbour list still overflows after {MAX_REALLOCATIONS} "
-                                   f"reallocations ({neighbors.describe(new_nbrs)})")
+                stop = overflow_stop(scene, k, new_nbrs, attempt - 1)
+                stop.exclusions = list(exclusions)  # kept in run.h5 as at any stop
+                raise stop
             nbrs = search.grow(state.position, nbrs, new_nbrs, attempt)
             if k == 1:  # the first chunk's rates at t = 0 came from the overflowed list too
                 state = prime(state0, params, nbrs)

@@ -118,5 +118,5 @@ def test_an_out_below_a_file_is_refused(capsys, tmp_path, no_fit):
     (tmp_path / "afile").write_text("")
     line = refused(calibrate_argv(tmp_path, ["--out", str(tmp_path / "afile" / "sub")]), capsys,
                    tmp_path)
-    assert line == f"error: --out '{tmp_path / 'afile' / 'sub'}': '{tmp_path / 'afile'}' is a " \
-                   f"file; expected a directory"
+    assert line.startswith(f"error: --out '{tmp_path / 'afile' / 'sub'}': '{tmp_path / 'afile'}' "
+                           f"is a file, not a directory")
