@@ -20,8 +20,13 @@ def small_fit():
 
 
 @pytest.mark.parametrize("central", [False, True])
-def test_batched_finite_differences_equal_sequential_runs(small_fit, central):
-    fit = small_fit
+def test_batched_finite_differences_equal_sequential_runs(x64, central):
+    """In float64, where a batch member and a single run agree to round-off. In float32 they
+    differ by reduction order, which this rollout amplifies: 5e-4 of the largest residual since
+    the walls' two-phase forms (2026-12-21), 20x that in a forward difference's column."""
+    cfg = case.load("lab_gate", ["dp=0.03", "t_end=0.06", f"sediment.mu_max={CAP}",
+                                 'precision="float64"'])
+    fit = Fit(cfg, synthetic(cfg, truth=TRUTH), NAMES, bounds=BOUNDS, log=lambda s: None)
     z = fit.to_z(2 * np.array(list(TRUTH.values())))
     J, (r, _) = fit._jac_fd(z, central=central)
     pts = jacobian.stencil(np.asarray(z), central=central)
@@ -29,10 +34,8 @@ def test_batched_finite_differences_equal_sequential_runs(small_fit, central):
     seq = np.array([np.asarray(fit._res(zz)[0]) for zz in pts])
     r_seq, J_seq = jacobian.from_stencil(seq, central=central)
     assert np.abs(J_seq).max() > 1e-3          # the curves do respond to both parameters
-    np.testing.assert_allclose(r, r_seq, rtol=1e-4, atol=1e-6)
-    # float32: a batch member and a single run differ by reduction order (~1e-7 of r), which
-    # a difference over one step (forward) divides by 0.05, over two (central) by 0.1
-    np.testing.assert_allclose(J, J_seq, rtol=1e-3, atol=3e-3 * np.abs(J_seq).max())
+    np.testing.assert_allclose(r, r_seq, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(J, J_seq, rtol=1e-7, atol=1e-9 * np.abs(J_seq).max())
 
 
 def test_forward_and_central_differences_agree_on_a_smooth_rollout(small_fit):
