@@ -239,7 +239,14 @@ class Fit(Evaluations):
                         f"the cost (a minimum to within {100 * ftol:g} %)")
                 break
             if rejected >= MAX_REJECTED:
-                stop = f"{MAX_REJECTED} rejected steps in a row (a minimum, to rounding)"
+                # a minimum only where the gradient is small: at a rough cost (a chaotic run's
+                # finite differences) LM also runs out of steps far from one
+                g, g0 = rec["grad_norm"], hist[0]["grad_norm"]
+                stop = (f"{MAX_REJECTED} rejected steps in a row at |grad| {g:.3g} "
+                        f"({100 * g / g0:.0f} % of this stage's first): no step along the "
+                        f"Jacobian lowered the cost; a minimum if that is small, else a cost "
+                        f"too rough here for its Jacobian" if g0 > 0 else
+                        f"{MAX_REJECTED} rejected steps in a row (a minimum, to rounding)")
                 break
         if J is None or updated:  # the covariance needs a computed Jacobian at z
             J, (r, (pred, aux)), _ = jac_at(z)
