@@ -5,13 +5,12 @@
 [--out DIR]`. The choices it makes where no flag is given: calibrate/defaults.py."""
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
 
 from sphjax.case import CaseError
-from sphjax.cli import check_out, json_ready  # --out and calibration.json as a run's
+from sphjax.cli import check_out, write_json  # --out and calibration.json as a run's
 
 
 def add_parser(sub):
@@ -259,7 +258,7 @@ def main(args) -> int:
                                                     res["standard_errors"], res["correlation"],
                                                     bounds=res["bounds"])
     out.mkdir(parents=True, exist_ok=True)  # only now: a refused or failed fit leaves none
-    (out / "calibration.json").write_text(json.dumps(json_ready(res), indent=2, allow_nan=False))
+    write_json(out / "calibration.json", res)
     plots.all(res, obs, out)
     for line in res["identifiability"]:
         log(line)

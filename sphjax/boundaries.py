@@ -69,8 +69,10 @@ def wall_continuity(pairs, f, two_phase: bool = False):
     kg/m^3/s once summed. The boundary particles carry water's rho0 and mass; in eq. 13 only
     their volume m_b / rho_b enters, so a sediment particle is compressed by a wall as by its
     own phase (with eq. 12 it would get m_b = 1000 dp^2 instead of ~1650 dp^2: 0.61x)."""
-    drho = pairs.gather(f.mass) * pairs.f_wall * (pairs.vx * pairs.rx + pairs.vy * pairs.ry)
-    return drho * (pairs.own(f.rho) / pairs.gather(f.rho)) if two_phase else drho
+    from .physics import continuity
+
+    form = continuity.two_phase if two_phase else continuity.single_phase
+    return form(pairs, f, 0, grad_f=pairs.f_wall)
 
 
 def wall_friction(pairs, f, n_fluid: int, h: float, two_phase: bool = False):
@@ -109,8 +111,10 @@ def wall_support(pairs, f, n_fluid: int, two_phase: bool = False):
     than by its own phase: the still two-phase tank's bottom sediment row started at +40 m/s^2
     (dp 0.01) instead of the lattice's -0.4 of every other row (tests/physics/test_walls.py).
     """
+    from .physics import pressure
+
     if two_phase:
-        bracket = (pairs.own(f.p) + pairs.gather(f.p)) / (pairs.own(f.rho) * pairs.gather(f.rho))
+        bracket = pressure.two_phase_bracket(pairs, f)
     else:
         pr = f.p / (f.rho * f.rho)
         bracket = pairs.own(pr) + pairs.gather(pr)

@@ -43,6 +43,11 @@ def check_out(text, default: str | None = None) -> Path | None:
     return path
 
 
+def write_json(path: Path, data) -> None:
+    """summary.json, ensemble.json, calibration.json: strict JSON (`json_ready`), indented."""
+    path.write_text(json.dumps(json_ready(data), indent=2, allow_nan=False))
+
+
 def json_ready(x):
     """NaN and inf as null (a one-frame run's rate, a short run's eq. 26 error): strict JSON,
     which json.dumps's NaN is not."""
@@ -93,7 +98,7 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
               f"{summary['worst_dt_ratio']:.2f}x during the run; lower `dt_margin` (now "
               f"{cfg['dt_margin']}: dt is that fraction of the bound at t = 0)", file=sys.stderr)
     summary.update(plot_dir(out, cfg))
-    (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2, allow_nan=False))
+    write_json(out / "summary.json", summary)
     print(f"{summary['steps']} steps in {summary['wall_s']:.1f} s ({_rate(summary)})",
           file=sys.stderr)
     if "martin_moyce_front_error" in summary:
@@ -258,7 +263,7 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
     writer.close()
     summary.update(_ensemble_pictures(cfgs[0], out))
     summary.update(keys=keys, values=grid.tolist())
-    (out / "ensemble.json").write_text(json.dumps(json_ready(summary), indent=2, allow_nan=False))
+    write_json(out / "ensemble.json", summary)
     print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
           f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s); process 0 ran "
           f"members {local}", file=sys.stderr)

@@ -23,7 +23,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import case, neighbors, rollout
 from .case import CaseError
-from .rollout import Rate, Unstable, _progress, describe_bad, initial_state, scan_steps
+from .rollout import Rate, Unstable, describe_bad, initial_state, scan_steps, show_progress
 from .step import make_step, neighbor_search
 
 # case key -> Params field
@@ -245,7 +245,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
         if on_frame:
             on_frame(k, _rows(to_host(states), n_b))
         if talk:
-            _progress(scene, k, rate, t_start, stream, members=n_b)
+            show_progress(scene, k, rate, t_start, stream, members=n_b)
     if talk:
         print(file=stream)
     wall = _time.perf_counter() - t_start

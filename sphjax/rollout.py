@@ -263,7 +263,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         if on_frame:
             on_frame(k, state)
         if progress:
-            _progress(scene, k, rate, t_start, stream, excluded=len(exclusions))
+            show_progress(scene, k, rate, t_start, stream, excluded=len(exclusions))
     n_steps = scene.n_frames * scene.steps_per_frame
     timed_steps = max(n_steps - scene.steps_per_frame, 1)
     if progress:
@@ -312,29 +312,26 @@ class Rate:
     overflow at frame 4, for ~900. A larger list also makes every later step dearer (the same
     run: ~920 steps/s before, 400-480 after), which a rate over the whole run is slow to see."""
 
-    def __init__(self, scene, frames=0, seconds=0.0, window=5):
+    def __init__(self, scene, window=5):
         self.steps_per_frame = scene.steps_per_frame
-        self.recent = collections.deque([(frames, seconds)] if frames else [], maxlen=window)
+        self.recent = collections.deque(maxlen=window)  # seconds of recent uncompiled frames
 
     def add(self, k, seconds, *, recompiled=False):
         if k > 1 and not recompiled:
-            self.recent.append((1, seconds))
+            self.recent.append(seconds)
 
     @property
     def steps_per_s(self):
-        seconds = sum(s for _, s in self.recent)
-        return (sum(f for f, _ in self.recent) * self.steps_per_frame / seconds
-                if seconds > 0 else None)
+        seconds = sum(self.recent)
+        return len(self.recent) * self.steps_per_frame / seconds if seconds > 0 else None
 
 
-def _progress(scene, k, rate, t_start, stream, *, excluded=0, members=0):
-    """One \\r-rewritten line: simulated time, frame, steps/s and ETA (`Rate`; a float: the
-    seconds of frames 2..k). Until a frame has run without compiling there is no rate: the line
-    says "compiling" (with the time so far) instead of a NaN rate. members: an ensemble's."""
+def show_progress(scene, k, rate: Rate, t_start, stream, *, excluded=0, members=0):
+    """One \\r-rewritten line: simulated time, frame, steps/s and ETA (`rate`). Until a frame
+    has run without compiling there is no rate: the line says "compiling" (with the time so
+    far) instead of a NaN rate. members: an ensemble's."""
     t_sim = k * scene.steps_per_frame * scene.dt
     t_end = scene.n_frames * scene.steps_per_frame * scene.dt
-    if not isinstance(rate, Rate):  # the seconds of frames 2..k, none recompiled
-        rate = Rate(scene, k - 1, rate)
     steps_per_s = rate.steps_per_s
     if steps_per_s:
         eta = (scene.n_frames - k) * scene.steps_per_frame / steps_per_s

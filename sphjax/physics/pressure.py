@@ -24,6 +24,10 @@ def single_phase(pairs, f, pi, n_fluid: int, c0=None):
 
 def two_phase(pairs, f, pi, n_fluid: int, c0=None):
     """eq. 7: -sum_j m_j ((p_i + p_j) / (rho_i rho_j) + Pi_ij) grad_i W_ij."""
-    bracket = ((pairs.own(f.p) + pairs.gather(f.p))
-               / (pairs.own(f.rho) * pairs.gather(f.rho)))
+    bracket = two_phase_bracket(pairs, f)
     return _apply(pairs, f, bracket if pi is None else bracket + pi)
+
+
+def two_phase_bracket(pairs, f):
+    """eq. 7's (p_i + p_j) / (rho_i rho_j), (Nf, K) (the walls' too: boundaries.wall_support)."""
+    return (pairs.own(f.p) + pairs.gather(f.p)) / (pairs.own(f.rho) * pairs.gather(f.rho))

@@ -100,10 +100,13 @@ def test_progress_line_says_compiling_on_the_first_frame():
     from sphjax import rollout
 
     scene, stream = SimpleNamespace(steps_per_frame=10, dt=1e-3, n_frames=5), io.StringIO()
-    rollout._progress(scene, 1, 0.0, time.perf_counter(), stream)
+    rate = rollout.Rate(scene)
+    rate.add(1, 3.0)  # the first frame: compiling
+    rollout.show_progress(scene, 1, rate, time.perf_counter(), stream)
     first = stream.getvalue()
     assert "compiling" in first and "nan" not in first.lower(), first
-    rollout._progress(scene, 2, 0.5, time.perf_counter(), stream)
+    rate.add(2, 0.5)
+    rollout.show_progress(scene, 2, rate, time.perf_counter(), stream)
     assert "20 steps/s  ETA 2 s" in stream.getvalue()
 
 

@@ -158,7 +158,7 @@ def test_progress_rate_leaves_out_the_frames_that_recompiled():
     rate.add(2, 0.01)
     rate.add(3, 4.0, recompiled=True)   # a reallocation: the chunk redone and recompiled
     rate.add(4, 0.01)
-    rollout._progress(scene, 4, rate, time.perf_counter(), stream)
+    rollout.show_progress(scene, 4, rate, time.perf_counter(), stream)
     assert "1,000 steps/s  ETA 0 s" in stream.getvalue(), stream.getvalue()
     # and over recent frames: a dearer step after a larger list shows within a few frames
     for k in range(5, 11):
@@ -167,7 +167,7 @@ def test_progress_rate_leaves_out_the_frames_that_recompiled():
     # only recompiled frames after the first: no rate yet, said so
     fresh = rollout.Rate(scene)
     fresh.add(2, 4.0, recompiled=True)
-    rollout._progress(scene, 2, fresh, time.perf_counter(), stream)
+    rollout.show_progress(scene, 2, fresh, time.perf_counter(), stream)
     assert "recompiled after a reallocation" in stream.getvalue().split("\r")[-1]
 
 
