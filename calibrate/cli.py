@@ -241,7 +241,8 @@ def main(args) -> int:
         stages.append(dict(label=label, dp=fit.scene.dp, horizon=horizon,
                            observations=len(level_obs), fitted=res["fitted"],
                            error=res["error"], wall_s=res["wall_s"],
-                           iterations=len(res["history"]), jacobian=jacobian))
+                           iterations=len(res["history"]), jacobian=jacobian,
+                           pattern_searches=res["pattern_searches"]))
         jacobian, why = next_jacobian(jacobian, why, res, label)
     res["defaults"] = chosen
     res["jacobian"] = args.jacobian   # as asked; each stage's own in res["stages"]

@@ -1,6 +1,7 @@
 """Fit driver: chosen Params fields (log-space, bounded) fitted to observations by
 Levenberg-Marquardt (residual Jacobian exact, by jax.jacfwd, or by batched forward differences,
-or chosen between them as the fit goes: calibrate/jacobian.py) or Adam (its gradient by
+or chosen between them as the fit goes: calibrate/jacobian.py; a derivative-free pattern search
+where it runs out of steps) or Adam (its gradient by
 forward mode up to FORWARD_GRAD_MAX parameters, by reverse mode, jax.value_and_grad, above),
 with the Gauss-Newton covariance at the optimum, a global first guess on a vmapped grid
 (`global_start`) and a loss landscape. The evaluations it calls (residuals, Jacobians,
@@ -28,6 +29,22 @@ __all__ = ["Fit", "FitError", "FORWARD_GRAD_MAX"]
 MAX_REJECTED = 5  # LM stops after this many rejected trial steps in a row (damping x 2^15)
 FTOL = 1e-2  # LM stops when two accepted steps in a row each lower the cost by less than this
 BROYDEN = 4  # accepted steps on rank-1 updates between computed Jacobians
+# log-space steps of the pattern search LM falls back on when it runs out of steps (the second
+# only if the first finds no lower point): on the chaotic Rondon cost at dp 0.006 the fine stage
+# rejected five steps from the coarse optimum (0.368) where a point 13 % lower in both
+# parameters scored 0.329
+PATTERN_STEPS = (0.2, 0.1)
+
+
+def pattern_points(z, step):
+    """k + 1 points around z (k parameters) a log-step `step` away along a minimal positive
+    spanning set: +e_i for each parameter and -(1, ..., 1) / sqrt(k), so that every descent
+    direction is within 90 degrees of one of them (the same batch shape as the forward
+    finite-difference stencil: no new program)."""
+    z = np.asarray(z, float)
+    k = z.shape[0]
+    dirs = np.concatenate([np.eye(k), -np.ones((1, k)) / np.sqrt(k)])
+    return z[None] + step * dirs
 
 
 class Fit(Evaluations):
@@ -101,8 +118,9 @@ class Fit(Evaluations):
         why: the reason recorded for a given "ad" or "fd" (default: the flag).
         Stops on LM's own rules: a step below tol, two accepted steps in a row that lower the
         cost by less than ftol (relative) each, a rejected step (with a computed Jacobian) whose
-        model promised less than ftol (`optim.stalled`), MAX_REJECTED rejections in a row, or
-        the iteration cap."""
+        model promised less than ftol (`optim.stalled`), MAX_REJECTED rejections in a row (after
+        a `pattern_search` that found no lower point: one that does moves LM there, on a new
+        Jacobian), or the iteration cap."""
         log = log or self.log
         z = self.to_z(p_init if p_init is not None else
                       [float(getattr(self.params, f)) for f in self.fields])
@@ -147,6 +165,7 @@ class Fit(Evaluations):
         pred0 = None  # predictions at the start, for the fitted-vs-observed picture
         stop = f"iteration cap ({iters})"
         took_all = []
+        patterns = []  # the pattern searches LM fell back on (pattern_search)
         for it in range(iters):
             t_it = time.perf_counter()
             rec_j = None
@@ -240,13 +259,25 @@ class Fit(Evaluations):
                 break
             if rejected >= MAX_REJECTED:
                 # a minimum only where the gradient is small: at a rough cost (a chaotic run's
-                # finite differences) LM also runs out of steps far from one
+                # finite differences) LM also runs out of steps far from one, so it looks
+                # around first, without derivatives
+                z_found, found = (self.pattern_search(z, cost, log) if method == "lm"
+                                  else (None, None))
+                if found is not None:
+                    patterns.append(dict(found, iter=it))
+                if z_found is not None:   # LM goes on from there, on a new Jacobian
+                    z, single = jnp.asarray(z_found, z.dtype), self._trial
+                    J, updated, rejected, small, state = None, 0, 0, 0, init(z)
+                    continue
                 g, g0 = rec["grad_norm"], hist[0]["grad_norm"]
+                steps = "/".join(f"{100 * (np.exp(d) - 1):.0f}" for d in PATTERN_STEPS)
                 stop = (f"{MAX_REJECTED} rejected steps in a row at |grad| {g:.3g} "
                         f"({100 * g / g0:.0f} % of this stage's first): no step along the "
                         f"Jacobian lowered the cost; a minimum if that is small, else a cost "
                         f"too rough here for its Jacobian" if g0 > 0 else
                         f"{MAX_REJECTED} rejected steps in a row (a minimum, to rounding)")
+                if found is not None:
+                    stop += f", and no point of a pattern search {steps} % away was lower"
                 break
         if J is None or updated:  # the covariance needs a computed Jacobian at z
             J, (r, (pred, aux)), _ = jac_at(z)
@@ -263,10 +294,48 @@ class Fit(Evaluations):
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
                     forward_evaluations=n_fwd + fd_runs * n_fd,
-                    neighbour_capacity=self.model.capacity,
+                    neighbour_capacity=self.model.capacity, pattern_searches=patterns,
                     predictions=[float(v) for v in pred],
                     initial_predictions=[float(v) for v in (pred if pred0 is None else pred0)],
                     **unc)
+
+    def pattern_search(self, z, cost, log=None, steps=PATTERN_STEPS):
+        """A derivative-free look around z (cost 0.5 |r|^2 there, from a single run), for when
+        LM has run out of steps: for each log-step of `steps` in turn, the `pattern_points`
+        (projected into the box) as one batched rollout; the best of them, if its error is below
+        z's, is run alone (a batch member differs from a single run by float32 reduction order)
+        and taken if that single run's cost is lower (its residuals are then `self._trial`).
+        Returns (the point taken, or None; dict(moved, params (where it ended: z if not moved),
+        tried=[dict(step, points, errors, single_error)])), the errors NaN where a member went
+        unstable."""
+        log = log or self.log
+        n = int(self.obs_v.shape[0])
+        error = float(np.sqrt(2.0 * cost / n))
+        tried = []
+        for step in steps:
+            t0 = time.perf_counter()
+            zs = np.clip(pattern_points(z, step), np.asarray(self.lo, float)[None],
+                         np.asarray(self.hi, float)[None])
+            errs = self._errors(zs)
+            i = int(np.nanargmin(errs)) if np.any(np.isfinite(errs)) else None
+            rec = dict(step=step, points=np.exp(zs).tolist(), errors=errs.tolist(),
+                       single_error=None)
+            tried.append(rec)
+            moved = False
+            if i is not None and errs[i] < error:
+                trial = float(self._cost(zs[i]))
+                rec["single_error"] = float(np.sqrt(2.0 * trial / n))
+                moved = trial < cost
+            log(f"  pattern search {100 * (np.exp(step) - 1):.0f} % around the point (error "
+                f"{error:.5g}, {len(zs)} runs in one batch and "
+                f"{'one' if rec['single_error'] is not None else 'no'} single run, "
+                f"{time.perf_counter() - t0:.0f} s): best "
+                + (f"{errs[i]:.5g}" if i is not None else "none (all unstable)")
+                + (f" (alone {rec['single_error']:.5g})" if rec["single_error"] is not None
+                   else "") + (" -> moved there, LM goes on" if moved else ""))
+            if moved:
+                return zs[i], dict(moved=True, params=np.exp(zs[i]).tolist(), tried=tried)
+        return None, dict(moved=False, params=np.exp(np.asarray(z, float)).tolist(), tried=tried)
 
     def uncertainty(self, z, r, J):
         """Gauss-Newton covariance sigma^2 (J^T J)^-1 in parameter space (delta method)."""

@@ -116,3 +116,45 @@ def test_an_overflow_grows_what_ran_out_and_redoes_the_evaluation(codes, sublist
     assert fit.model.allocated == ([] if sublists else [1.25])
     assert fit.model.capacity == (32 if sublists else 40)
     assert len(said) == 1 and ("sub-lists ran out" in said[0]) == sublists
+
+
+def _quadratic_fit(z_star, jacobian_sign):
+    """A Fit without a rollout: residuals z - z_star (log-space), their finite-difference
+    Jacobian jacobian_sign * I (-1: pointing the wrong way, as a chaotic rollout's differences
+    can), the box [-4, 4]^2."""
+    def res(z):
+        return jnp.asarray(np.asarray(z, float) - z_star, jnp.float32)
+
+    ok = lambda n=(): dict(unstable=np.zeros(n, bool))  # noqa: E731
+    fit = Fit.__new__(Fit)
+    fit.names, fit.log, fit.loss_kind = ["a", "b"], lambda s: None, "lsq"
+    fit.lo, fit.hi = jnp.full(2, -4.0), jnp.full(2, 4.0)
+    fit.obs_v = jnp.zeros(2)
+    fit.model = type("M", (), {"capacity": 32})()
+    fit._res = lambda z: (res(z), (res(z), ok()))
+    fit._res_batch = lambda zs: (jnp.stack([res(z) for z in np.asarray(zs)]),
+                                 (None, ok(len(zs))))
+    fit._jac_fd = lambda z, log=None: (jacobian_sign * jnp.eye(2), fit._res(z))
+    return fit
+
+
+def test_lm_out_of_steps_looks_around_without_derivatives_and_goes_on():
+    """Where every LM step along a (wrong-way) Jacobian is rejected, the fit does not stop at
+    the start: a pattern search (k + 1 points 22 %, then 11 % away) finds lower points and LM
+    goes on from each, until no pattern point is lower: it ends within a pattern step of the
+    minimum, and says so. With the right Jacobian no pattern search is needed."""
+    z_star = np.array([-0.5, -1.0])
+    fit = _quadratic_fit(z_star, -1.0)
+    z0 = z_star + np.array([1.0, 1.0])
+    res = fit.run(method="lm", iters=200, p_init=np.exp(z0), jacobian="fd", broyden=0)
+    moves = [p for p in res["pattern_searches"] if p["moved"]]
+    assert len(moves) >= 3 and not res["pattern_searches"][-1]["moved"]
+    assert "no point of a pattern search 22/11 % away was lower" in res["stop_reason"]
+    assert np.linalg.norm(np.log(res["fitted"]) - z_star) < 0.15      # started 1.41 away
+    assert res["error"] < 0.15 * res["history"][0]["error"]
+    for p in moves:   # each move was confirmed by a single run below the point it left
+        tried = p["tried"][-1]
+        assert tried["single_error"] is not None and tried["single_error"] <= min(tried["errors"]) + 1e-6
+    good = _quadratic_fit(z_star, 1.0).run(method="lm", iters=50, p_init=np.exp(z0),
+                                           jacobian="fd", broyden=0)
+    assert good["pattern_searches"] == [] and good["error"] < 1e-4
