@@ -78,8 +78,14 @@ def parse_varies(specs) -> list[tuple[str, list[float]]]:
 
 
 def members(cfg_source, overrides, varies) -> tuple[list[dict], list[str], np.ndarray]:
-    """Validated configs of every member (outer product of the --vary ranges)."""
+    """Validated configs of every member (outer product of the --vary ranges). A key both
+    varied and --set is refused: the --vary would win without a word."""
     keys = [k for k, _ in varies]
+    for o in overrides:
+        key = o.split("=", 1)[0].strip()
+        if key in keys:
+            raise CaseError(f"--set {o.strip()} and --vary {key}: both give {key}, and each "
+                            f"member runs at its --vary value; drop one of them")
     grid = np.array(list(itertools.product(*[v for _, v in varies])), float)
     cfgs = [case.load(cfg_source, [*overrides, *(f"{k}={float(v)!r}" for k, v in zip(keys, row))])
             for row in grid]

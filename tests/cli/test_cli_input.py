@@ -123,16 +123,18 @@ def test_plot_of_the_last_frame_is_still_drawn(run_dir):
     assert (run_dir / "snapshot_t0.100.png").exists()
 
 
-@pytest.mark.parametrize("varies, message", [
-    (["alpha=0.01:0.02:2:99"], "error: --vary 'alpha=0.01:0.02:2:99': expected a:b:n"),
-    (["alpha=log:0.01:0.02:2:99"], "error: --vary 'alpha=log:0.01:0.02:2:99': expected a:b:n"),
-    (["alpha=0.01,0.02", "alpha=0.03,0.04"], "error: --vary alpha: given 2 times; give all its "
-                                             "values in one"),
-], ids=["a:b:n:extra", "log:a:b:n:extra", "twice"])
-def test_a_malformed_or_repeated_vary_is_refused(varies, message, tmp_path, capsys, no_build):
-    argv = ["ensemble", "still_tank", *TINY, "--out", str(tmp_path / "ens")]
-    for v in varies:
-        argv += ["--vary", v]
+@pytest.mark.parametrize("given, message", [
+    (["--vary", "alpha=0.01:0.02:2:99"], "error: --vary 'alpha=0.01:0.02:2:99': expected a:b:n"),
+    (["--vary", "alpha=log:0.01:0.02:2:99"],
+     "error: --vary 'alpha=log:0.01:0.02:2:99': expected a:b:n"),
+    (["--vary", "alpha=0.01,0.02", "--vary", "alpha=0.03,0.04"],
+     "error: --vary alpha: given 2 times; give all its values in one"),
+    (["--vary", "alpha=0.01,0.02", "--set", "alpha=0.5"],
+     "error: --set alpha=0.5 and --vary alpha: both give alpha, and each member runs at its "
+     "--vary value; drop one of them"),
+], ids=["a:b:n:extra", "log:a:b:n:extra", "twice", "also --set"])
+def test_a_malformed_or_repeated_vary_is_refused(given, message, tmp_path, capsys, no_build):
+    argv = ["ensemble", "still_tank", *TINY, "--out", str(tmp_path / "ens"), *given]
     assert exit_code(argv) == 2
     assert one_line(capsys).startswith(message)
     assert not (tmp_path / "ens").exists()
