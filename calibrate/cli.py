@@ -180,7 +180,7 @@ def main(args) -> int:
     cpu_devices()   # first, before anything starts JAX's backend: a device per core
     import jax
 
-    from sphjax import case
+    from sphjax import case, checks
 
     from . import defaults, observations, plots, report
     from .fit import Fit
@@ -214,7 +214,7 @@ def main(args) -> int:
     chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note, refine_note)
                                                   if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
-    for warning in case.warnings(cfg):
+    for warning in checks.warnings(cfg):
         log(warning)
     if cfg["precision"] == "float64":   # only once the input is known good
         jax.config.update("jax_enable_x64", True)

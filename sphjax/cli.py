@@ -13,11 +13,11 @@ from .case import CaseError
 
 
 def _run(args) -> int:
-    from . import case
+    from . import case, checks
 
     cfg = case.load(args.case, args.set)  # validates everything before any JAX work
     out = check_out(args.out, f"runs/{cfg['name']}")
-    for warning in case.warnings(cfg):
+    for warning in checks.warnings(cfg):
         print(warning, file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     run_case(cfg, out, progress=not args.quiet)
@@ -204,11 +204,11 @@ def _ensemble(args) -> int:
     distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     if args.coordinator is None:
         distributed.cpu_devices()  # one process: a CPU device per core, a share of members each
-    from . import case, ensemble
+    from . import checks, ensemble
 
     cfgs, keys, grid = ensemble.members(args.case, args.set, ensemble.parse_varies(args.vary))
     out = out or check_out(None, f"runs/{cfgs[0]['name']}_ensemble")
-    for warning in case.warnings(cfgs[0]):
+    for warning in checks.warnings(cfgs[0]):
         print(warning, file=sys.stderr)
     run_ensemble(cfgs, keys, grid, out, progress=not args.quiet)
     return 0

@@ -46,15 +46,15 @@ def test_low_c0_is_warned_not_refused(tmp_path, capsys):
 
 
 def test_block_off_the_dp_lattice_is_warned_with_its_built_size():
-    from sphjax import case
+    from sphjax import case, checks
 
     cfg = case.load(CASE, ["dp=0.03"])        # 0.5 m = 16.67 dp: built as 17 particles
-    (warning,) = case.lattice_warnings(cfg)
+    (warning,) = checks.lattice_warnings(cfg)
     assert warning.startswith("warning: blocks.0 = 0.5 x 0.5 m is 16.67 x 16.67 dp (dp = 0.03): "
                               "built as 17 x 17 particles = 0.51 x 0.51 m"), warning
     scene, particles, _ = case.build(cfg)
     assert scene.n_fluid == 17 * 17
-    assert case.lattice_warnings(case.load(CASE, ["dp=0.05"])) == []
+    assert checks.lattice_warnings(case.load(CASE, ["dp=0.05"])) == []
 
 
 def test_smoke_run_writes_documented_hdf5(tmp_path):

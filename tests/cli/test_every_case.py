@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sphjax import case, rollout
+from sphjax import case, checks, rollout
 
 CASES = sorted((Path(__file__).parents[2] / "cases").glob("*.toml"))
 
@@ -19,7 +19,7 @@ def coarse_dp(path) -> float:
     side = min(min(b["width"], b["height"]) for b in cfg["blocks"])
     for rows in range(4, 200):
         dp = side / rows
-        if dp <= cfg["dp"] or not case.lattice_warnings(case.load(path, [f"dp={dp!r}"])):
+        if dp <= cfg["dp"] or not checks.lattice_warnings(case.load(path, [f"dp={dp!r}"])):
             return max(dp, cfg["dp"])
     return cfg["dp"]
 
@@ -27,7 +27,7 @@ def coarse_dp(path) -> float:
 @pytest.mark.parametrize("path", CASES, ids=lambda p: p.stem)
 def test_shipped_dp_builds_without_warning(path, capsys):
     cfg = case.load(path)
-    assert case.warnings(cfg) == []
+    assert checks.warnings(cfg) == []
     assert "warning" not in capsys.readouterr().err
 
 
@@ -37,7 +37,7 @@ def test_case_runs_two_frames_without_warning(path, capsys):
     cfg = case.load(path, [f"dp={coarse_dp(path)!r}", f"t_end={t_end}"])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        assert case.warnings(cfg) == []       # what `sphjax run` prints before the run
+        assert checks.warnings(cfg) == []       # what `sphjax run` prints before the run
         scene, particles, params = case.build(cfg)
         out = rollout.simulate(scene, particles, params, progress=False)
     assert out["steps"] == 2 * scene.steps_per_frame

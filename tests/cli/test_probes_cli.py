@@ -2,13 +2,13 @@
 import h5py
 import numpy as np
 
-from sphjax import case
+from sphjax import case, checks
 from sphjax_cli import main
 
 
 def test_lobovsky_case_validates_without_warnings():
     cfg = case.load("dam_break_lobovsky")
-    assert case.warnings(cfg) == []
+    assert checks.warnings(cfg) == []
     assert [p["name"] for p in cfg["probes"]] == ["H1", "H2", "H3", "H4", "P1", "P2", "P1_point"]
     assert [p["radius"] for p in cfg["probes"][4:]] == [0.08, 0.08, None]
     assert [p["smoothing"] for p in cfg["probes"][4:]] == [None, None, 1.0]

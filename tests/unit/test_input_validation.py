@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from sphjax import case
+from sphjax import case, checks
 from sphjax_cli import main
 
 CASES = sorted((Path(__file__).parents[2] / "cases").glob("*.toml"))
@@ -33,7 +33,7 @@ def test_a_dp_too_fine_for_memory_is_refused_naming_dp_and_the_count():
 @pytest.mark.parametrize("overrides", [[], ["dp=0.01"]])
 def test_the_particle_count_is_what_build_makes(overrides):
     cfg = case.load("lab_gate", overrides)
-    assert case.particle_count(cfg) == case.build(cfg)[0].n_total
+    assert checks.particle_count(cfg) == case.build(cfg)[0].n_total
 
 
 def test_a_case_file_that_is_not_utf8_is_refused(tmp_path):
