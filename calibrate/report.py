@@ -11,7 +11,8 @@ AT_BOUND = 1e-3  # relative distance to a bound within which a fitted value sits
 def identifiability(names, fitted, standard_errors, correlation, bounds=None) -> list[str]:
     """One line per parameter (how well the data determine it) and per strongly correlated
     pair. bounds: [[lo, hi]] per name; a value on a bound is said to be there (the fit was
-    stopped by the box, not by the data, and a Gauss-Newton standard error assumes no box)."""
+    stopped by the box, not by the data, and a Gauss-Newton standard error assumes no box), and
+    one within a standard error of a bound is said to be near it."""
     lines = []
     for k, (n, v, s) in enumerate(zip(names, fitted, standard_errors)):
         lo, hi = bounds[k] if bounds is not None else (None, None)
@@ -30,6 +31,11 @@ def identifiability(names, fitted, standard_errors, correlation, bounds=None) ->
         how = ("well determined by the data" if rel < 0.1 else
                "loosely determined: other values fit nearly as well" if rel < 0.5 else
                "NOT determined by these data: a wide range of values fits as well")
+        near = ("upper", hi) if hi is not None and v + s >= hi else (
+            ("lower", lo) if lo is not None and v - s <= lo else None)
+        if near:   # the box may be what holds it: the data alone might move it past the bound
+            how += (f"; but within one standard error of its {near[0]} bound {near[1]:.4g}: "
+                    f"the box may be holding it (widen it with --bounds {n}=LO:HI to see)")
         lines.append(f"{n} = {v:.4g} +- {s:.2g} ({100 * rel:.0f} %): {how}")
     for i in range(len(names)):
         for j in range(i + 1, len(names)):

@@ -23,3 +23,17 @@ def test_inside_the_box_the_words_follow_the_standard_error():
                                    bounds=BOUNDS[:2])
     assert "loosely determined" in lines[0] and "NOT determined" in lines[1]
     assert "correlated (r = +0.95)" in lines[2] and "a combination of them" in lines[2]
+
+
+def test_a_value_within_a_standard_error_of_its_bound_is_said_to_be_near_it():
+    # the Birnbaum fit from the case's start of 2026-12-21 (with LM's pattern search) ended at
+    # tau_y 4.87 +- 0.16 with the bound at 5: inside the box, but the box may be holding it
+    lines = report.identifiability(NAMES, [16.61, 1.111, 4.87], [0.16, 0.0083, 0.16],
+                                   [[1, -0.76, 0], [-0.76, 1, 0], [0, 0, 1]], bounds=BOUNDS)
+    assert "near" not in lines[0] and "bound" not in lines[1]
+    assert lines[2].startswith("sediment.tau_B = 4.87 +- 0.16 (3 %): well determined by the data; "
+                               "but within one standard error of its upper bound 5: the box may "
+                               "be holding it"), lines[2]
+    assert "--bounds sediment.tau_B=LO:HI" in lines[2]
+    far = report.identifiability(NAMES[2:], [4.0], [0.16], [[1.0]], bounds=BOUNDS[2:])
+    assert "bound" not in far[0]
