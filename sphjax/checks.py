@@ -148,10 +148,12 @@ def c0_warning(cfg) -> str | None:
     return None
 
 
-def lattice_warnings(cfg, tolerance: float = 0.01) -> list[str]:
+def lattice_warnings(cfg, tolerance: float = 0.005) -> list[str]:
     """Blocks are filled with whole columns and rows of dp (a side of 7.14 dp gets 7): a side off
     the dp lattice by more than `tolerance` (relative) is built shorter or longer than the case
-    says, which shifts results between resolutions. Warned about, not refused."""
+    says, which shifts results between resolutions. Warned about, not refused. (0.5 %: the
+    Birnbaum lock, 0.2 m, is built 0.2016 m long at the calibration's dp 0.0084, 0.8 % more
+    fluid, which moves the fitted front's eq. 26 by about as much as the fit's last steps.)"""
     dp, out = cfg["dp"], []
     for i, b in enumerate(cfg["blocks"]):
         n = [round(b[side] / dp) for side in ("width", "height")]
