@@ -64,15 +64,22 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
     observe(state) -> pytree is stacked over steps (None: nothing is stored).
     checkpoint: wrap the step in jax.checkpoint (reverse-mode memory O(state) per step).
     A one-evaluation scheme's state is primed here when it carries no rates yet (step.prime).
+    The time after step k is t0 + (k + 1) dt (the step's `dt`), not a sum of k + 1 dt: in float32
+    the sum drifts, every addition rounded the same way (Birnbaum's 134,000 steps ended 0.031 s
+    late at 25 s, and a gate would lift by the drifted time); a rollout of several scans rounds
+    once per scan.
     """
     prime = getattr(step, "prime", None)
     if prime is not None:
         state = prime(state, params, nbrs)
     body_step = jax.checkpoint(step, policy=SAVE_NEIGHBORS) if checkpoint else step
+    t0, dt = state.time, getattr(step, "dt", None)
 
     def body(carry, k):
         st, nb, rep = carry
         st, nb, diag = body_step(st, params, nb)
+        if dt is not None:
+            st = st.replace(time=t0 + (k + 1).astype(t0.dtype) * jnp.asarray(dt, t0.dtype))
         newly = diag["bad"] & (rep["first_bad_step"] < 0)
         new_rep = dict(
             min_dt_bound=jnp.minimum(rep["min_dt_bound"], diag["dt_bound"]),

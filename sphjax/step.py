@@ -251,6 +251,7 @@ def make_step(scene, particles, *, axis_name=None):
         return state.replace(rates=k)
 
     step.prime = prime
+    step.dt = dt  # scan_steps keeps the time as t0 + k dt with it
     return step
 
 
