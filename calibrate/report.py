@@ -21,7 +21,8 @@ def identifiability(names, fitted, standard_errors, correlation, bounds=None) ->
         if side:
             lines.append(f"{n} = {v:.4g}: at its {side} bound (the box {lo:.4g}..{hi:.4g}): the "
                          f"fit stopped there, not where the data put it, and its standard error "
-                         f"means nothing; widen it with --bounds {n}=LO:HI")
+                         f"means nothing; widen it with --bounds {n}=LO:HI, or look for "
+                         f"another minimum with --start global")
             continue
         if s is None or not math.isfinite(s) or v == 0:
             lines.append(f"{n} = {v:.4g}: its uncertainty is undefined (the data give no "
@@ -35,7 +36,8 @@ def identifiability(names, fitted, standard_errors, correlation, bounds=None) ->
             ("lower", lo) if lo is not None and v - s <= lo else None)
         if near:   # the box may be what holds it: the data alone might move it past the bound
             how += (f"; but within one standard error of its {near[0]} bound {near[1]:.4g}: "
-                    f"the box may be holding it (widen it with --bounds {n}=LO:HI to see)")
+                    f"the box may be holding it (widen it with --bounds {n}=LO:HI to see, or "
+                    f"look for another minimum with --start global)")
         lines.append(f"{n} = {v:.4g} +- {s:.2g} ({100 * rel:.0f} %): {how}")
     for i in range(len(names)):
         for j in range(i + 1, len(names)):

@@ -34,6 +34,6 @@ def test_a_value_within_a_standard_error_of_its_bound_is_said_to_be_near_it():
     assert lines[2].startswith("sediment.tau_B = 4.87 +- 0.16 (3 %): well determined by the data; "
                                "but within one standard error of its upper bound 5: the box may "
                                "be holding it"), lines[2]
-    assert "--bounds sediment.tau_B=LO:HI" in lines[2]
+    assert "--bounds sediment.tau_B=LO:HI" in lines[2] and "--start global" in lines[2]
     far = report.identifiability(NAMES[2:], [4.0], [0.16], [[1.0]], bounds=BOUNDS[2:])
     assert "bound" not in far[0]
