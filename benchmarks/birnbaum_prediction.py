@@ -28,7 +28,8 @@ def front_errors(run_dir):
     t_obs, x_obs = data.birnbaum_front()
     out = {}
     for label, keep in (("fit_0_5s", t_obs <= 5.0 + 1e-9), ("held_out_5_25s", t_obs > 5.0 + 1e-9)):
-        out[label] = data.front_error(t_obs[keep], x_obs[keep], run["time"], x)["error"]
+        e = data.front_error(t_obs[keep], x_obs[keep], run["time"], x)
+        out[label], out[f"{label}_points"] = e["error"], [e["n"], int(keep.sum())]  # used, all
     return out
 
 
@@ -53,8 +54,13 @@ def main():
     print("\n| rheology (K, n, tau_y) | eq. 26, 0-5 s (fitted part) | eq. 26, 5-25 s (held out) |")
     print("|---|---|---|")
     for r in table:
+        cells = []
+        for key in ("fit_0_5s", "held_out_5_25s"):   # a run that ended early scores fewer points
+            used, total = r[f"{key}_points"]
+            cells.append(f"{100 * r[key]:.2f} %" + ("" if used == total else
+                                                    f" ({used} of {total} points)"))
         print(f"| {r['values']} ({r['K']:.4g}, {r['n']:.3g}, {r['tau_y']:.3g}) | "
-              f"{100 * r['fit_0_5s']:.2f} % | {100 * r['held_out_5_25s']:.2f} % |")
+              + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
