@@ -32,7 +32,9 @@ def main():
     print("| series | points | eq. 26 | best delay dT | eq. 26 after it | delay at the experiment's a |")
     print("|---|---|---|---|---|---|")
     for label, (T, Z, a_exp) in data.martin_moyce_front_series().items():
-        k = (T <= Ts[-1]) & (T >= Ts[0])
+        # points inside the run; a series' own (T, Z) = (0, 1) (Lethe's) is no measurement of
+        # the front, its residual zero by construction, so it is left out
+        k = (T <= Ts[-1]) & (T >= Ts[0]) & ~((T == 0) & (Z == 1))
         _, raw = data.best_delay(T[k], Z[k], Ts, Zs, shifts=np.zeros(1))
         dT, err = data.best_delay(T[k], Z[k], Ts, Zs, shifts=np.linspace(0.0, 1.0, 401))
         print(f"| {label} | {k.sum()} | {100 * raw:.1f} % | {dT:.3f} | "
