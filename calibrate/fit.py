@@ -293,7 +293,9 @@ class Fit(Evaluations):
                     initial=[float(v) for v in self.to_params(z_start)],
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
-                    forward_evaluations=n_fwd + fd_runs * n_fd,
+                    forward_evaluations=n_fwd + fd_runs * n_fd + sum(  # + the pattern searches'
+                        len(t["points"]) + (t["single_error"] is not None)
+                        for p in patterns for t in p["tried"]),
                     neighbour_capacity=self.model.capacity, pattern_searches=patterns,
                     predictions=[float(v) for v in pred],
                     initial_predictions=[float(v) for v in (pred if pred0 is None else pred0)],

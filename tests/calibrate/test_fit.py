@@ -155,6 +155,9 @@ def test_lm_out_of_steps_looks_around_without_derivatives_and_goes_on():
     for p in moves:   # each move was confirmed by a single run below the point it left
         tried = p["tried"][-1]
         assert tried["single_error"] is not None and tried["single_error"] <= min(tried["errors"]) + 1e-6
+    pattern_runs = sum(len(t["points"]) + (t["single_error"] is not None)
+                       for p in res["pattern_searches"] for t in p["tried"])
+    assert res["forward_evaluations"] >= pattern_runs + len(res["history"])   # counted as runs
     good = _quadratic_fit(z_star, 1.0).run(method="lm", iters=50, p_init=np.exp(z0),
                                            jacobian="fd", broyden=0)
     assert good["pattern_searches"] == [] and good["error"] < 1e-4
