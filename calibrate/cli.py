@@ -214,8 +214,12 @@ def main(args) -> int:
     chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note, refine_note)
                                                   if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
-    for warning in checks.warnings(cfg):
-        log(warning)
+    said = []   # each level's warnings (the coarse stage's lattice too), each once
+    for label, level_cfg, _ in levels:
+        for warning in checks.warnings(level_cfg):
+            if warning not in said:
+                said.append(warning)
+                log(warning if level_cfg is cfg else f"{warning} (the {label} stage)")
     if cfg["precision"] == "float64":   # only once the input is known good
         jax.config.update("jax_enable_x64", True)
     out = out or Path(f"runs/{cfg['name']}_calibration")

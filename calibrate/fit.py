@@ -261,7 +261,7 @@ class Fit(Evaluations):
                 # a minimum only where the gradient is small: at a rough cost (a chaotic run's
                 # finite differences) LM also runs out of steps far from one, so it looks
                 # around first, without derivatives
-                z_found, found = (self.pattern_search(z, cost, log) if method == "lm"
+                z_found, found = (self.pattern_search(z, r, log) if method == "lm"
                                   else (None, None))
                 if found is not None:
                     patterns.append(dict(found, iter=it))
@@ -294,50 +294,56 @@ class Fit(Evaluations):
                     fitted=[float(v) for v in self.to_params(z)], error=self.error(r),
                     history=hist, wall_s=time.perf_counter() - t0, gradient_evaluations=n_grad,
                     forward_evaluations=n_fwd + fd_runs * n_fd + sum(  # + the pattern searches'
-                        len(t["points"]) + (t["single_error"] is not None)
+                        len(t["points"]) + t["single_run"]
                         for p in patterns for t in p["tried"]),
                     neighbour_capacity=self.model.capacity, pattern_searches=patterns,
                     predictions=[float(v) for v in pred],
                     initial_predictions=[float(v) for v in (pred if pred0 is None else pred0)],
                     **unc)
 
-    def pattern_search(self, z, cost, log=None, steps=PATTERN_STEPS):
-        """A derivative-free look around z (cost 0.5 |r|^2 there, from a single run), for when
-        LM has run out of steps: for each log-step of `steps` in turn, the `pattern_points`
-        (projected into the box) as one batched rollout; the best of them, if its error is below
-        z's, is run alone (a batch member differs from a single run by float32 reduction order)
-        and taken if that single run's cost is lower (its residuals are then `self._trial`).
+    def pattern_search(self, z, r, log=None, steps=PATTERN_STEPS):
+        """A derivative-free look around z (its residuals r, from a single run), for when LM has
+        run out of steps: for each log-step of `steps` in turn, the `pattern_points` (projected
+        into the box; a point the box puts back on z is left out) as one batched rollout; the
+        best of them, if its error is below z's, is run alone (a batch member differs from a
+        single run by float32 reduction order) and taken if that single run's error is lower
+        (its residuals are then `self._trial`). Both errors of that comparison come from single
+        runs' residuals summed the same way, so rounding cannot take a point for a better one.
         Returns (the point taken, or None; dict(moved, params (where it ended: z if not moved),
-        tried=[dict(step, points, errors, single_error)])), the errors NaN where a member went
-        unstable."""
+        tried=[dict(step, points, errors, single_run, single_error)])): errors NaN where a
+        member went unstable or is z itself, single_error None without a single run or where it
+        went unstable."""
         log = log or self.log
-        n = int(self.obs_v.shape[0])
-        error = float(np.sqrt(2.0 * cost / n))
+        z = np.asarray(z, float)
+        error = self.error(r)
         tried = []
         for step in steps:
             t0 = time.perf_counter()
             zs = np.clip(pattern_points(z, step), np.asarray(self.lo, float)[None],
                          np.asarray(self.hi, float)[None])
             errs = self._errors(zs)
+            errs[np.all(np.isclose(zs, z[None], rtol=0, atol=1e-6), axis=1)] = np.nan  # z again
             i = int(np.nanargmin(errs)) if np.any(np.isfinite(errs)) else None
             rec = dict(step=step, points=np.exp(zs).tolist(), errors=errs.tolist(),
-                       single_error=None)
+                       single_run=False, single_error=None)
             tried.append(rec)
             moved = False
             if i is not None and errs[i] < error:
-                trial = float(self._cost(zs[i]))
-                rec["single_error"] = float(np.sqrt(2.0 * trial / n))
-                moved = trial < cost
+                rec["single_run"] = True
+                if np.isfinite(float(self._cost(zs[i]))):   # inf: the run went unstable
+                    rec["single_error"] = self.error(self._trial[0])
+                    moved = rec["single_error"] < error
             log(f"  pattern search {100 * (np.exp(step) - 1):.0f} % around the point (error "
                 f"{error:.5g}, {len(zs)} runs in one batch and "
-                f"{'one' if rec['single_error'] is not None else 'no'} single run, "
+                f"{'one' if rec['single_run'] else 'no'} single run, "
                 f"{time.perf_counter() - t0:.0f} s): best "
-                + (f"{errs[i]:.5g}" if i is not None else "none (all unstable)")
+                + (f"{errs[i]:.5g}" if i is not None else "none (all unstable or z itself)")
                 + (f" (alone {rec['single_error']:.5g})" if rec["single_error"] is not None
-                   else "") + (" -> moved there, LM goes on" if moved else ""))
+                   else " (alone: unstable)" if rec["single_run"] else "")
+                + (" -> moved there, LM goes on" if moved else ""))
             if moved:
                 return zs[i], dict(moved=True, params=np.exp(zs[i]).tolist(), tried=tried)
-        return None, dict(moved=False, params=np.exp(np.asarray(z, float)).tolist(), tried=tried)
+        return None, dict(moved=False, params=np.exp(z).tolist(), tried=tried)
 
     def uncertainty(self, z, r, J):
         """Gauss-Newton covariance sigma^2 (J^T J)^-1 in parameter space (delta method)."""

@@ -83,9 +83,10 @@ def members(cfg_source, overrides, varies) -> tuple[list[dict], list[str], np.nd
     keys = [k for k, _ in varies]
     for o in overrides:
         key = o.split("=", 1)[0].strip()
-        if key in keys:
-            raise CaseError(f"--set {o.strip()} and --vary {key}: both give {key}, and each "
-                            f"member runs at its --vary value; drop one of them")
+        for k in keys:   # the key itself, or a table that holds it (--set 'sediment={...}')
+            if k == key or k.startswith(key + "."):
+                raise CaseError(f"--set {o.strip()} and --vary {k}: both give {k}, and each "
+                                f"member runs at its --vary value; drop one of them")
     grid = np.array(list(itertools.product(*[v for _, v in varies])), float)
     cfgs = [case.load(cfg_source, [*overrides, *(f"{k}={float(v)!r}" for k, v in zip(keys, row))])
             for row in grid]

@@ -118,10 +118,11 @@ def test_an_overflow_grows_what_ran_out_and_redoes_the_evaluation(codes, sublist
     assert len(said) == 1 and ("sub-lists ran out" in said[0]) == sublists
 
 
-def _quadratic_fit(z_star, jacobian_sign):
+def _quadratic_fit(z_star, jacobian_sign, batch_bias=0.0):
     """A Fit without a rollout: residuals z - z_star (log-space), their finite-difference
     Jacobian jacobian_sign * I (-1: pointing the wrong way, as a chaotic rollout's differences
-    can), the box [-4, 4]^2."""
+    can), the box [-4, 4]^2. batch_bias: a batched run's residuals read that much (relative)
+    lower than a single run's, as float32 reduction order can make them."""
     def res(z):
         return jnp.asarray(np.asarray(z, float) - z_star, jnp.float32)
 
@@ -132,7 +133,7 @@ def _quadratic_fit(z_star, jacobian_sign):
     fit.obs_v = jnp.zeros(2)
     fit.model = type("M", (), {"capacity": 32})()
     fit._res = lambda z: (res(z), (res(z), ok()))
-    fit._res_batch = lambda zs: (jnp.stack([res(z) for z in np.asarray(zs)]),
+    fit._res_batch = lambda zs: (jnp.stack([res(z) * (1 - batch_bias) for z in np.asarray(zs)]),
                                  (None, ok(len(zs))))
     fit._jac_fd = lambda z, log=None: (jacobian_sign * jnp.eye(2), fit._res(z))
     return fit
@@ -155,9 +156,28 @@ def test_lm_out_of_steps_looks_around_without_derivatives_and_goes_on():
     for p in moves:   # each move was confirmed by a single run below the point it left
         tried = p["tried"][-1]
         assert tried["single_error"] is not None and tried["single_error"] <= min(tried["errors"]) + 1e-6
-    pattern_runs = sum(len(t["points"]) + (t["single_error"] is not None)
+    pattern_runs = sum(len(t["points"]) + t["single_run"]
                        for p in res["pattern_searches"] for t in p["tried"])
     assert res["forward_evaluations"] >= pattern_runs + len(res["history"])   # counted as runs
     good = _quadratic_fit(z_star, 1.0).run(method="lm", iters=50, p_init=np.exp(z0),
                                            jacobian="fd", broyden=0)
     assert good["pattern_searches"] == [] and good["error"] < 1e-4
+
+
+def test_a_pattern_search_on_a_bound_does_not_take_its_own_point_for_a_better_one():
+    """The minimum beyond the box's edge: the search walks to the bound and stops there. The
+    point the box puts back on z is left out of the batch (a batch member's rounding could have
+    "moved" LM onto where it was, and the fit cycled to its iteration cap)."""
+    z_star = np.array([5.0, -1.0])   # a > 4: outside the box [-4, 4]^2
+    fit = _quadratic_fit(z_star, -1.0, batch_bias=1e-6)
+    res = fit.run(method="lm", iters=200, p_init=np.exp([3.0, -1.0]), jacobian="fd", broyden=0)
+    assert "pattern search" in res["stop_reason"], res["stop_reason"]
+    np.testing.assert_allclose(np.log(res["fitted"]), [4.0, -1.0], atol=1e-5)
+    last = res["pattern_searches"][-1]["tried"][0]
+    on_z = [e for e, p in zip(last["errors"], np.log(last["points"]))
+            if np.allclose(p, np.log(res["fitted"]), atol=1e-6)]
+    assert on_z and all(np.isnan(e) for e in on_z)
+    # z's own point, read lower in the batch, is not run alone again: every other point is higher
+    assert not any(t["single_run"] for t in res["pattern_searches"][-1]["tried"])
+    moved_to = [tuple(np.round(p["params"], 6)) for p in res["pattern_searches"] if p["moved"]]
+    assert len(moved_to) == len(set(moved_to))   # never the same point twice

@@ -132,7 +132,9 @@ def test_plot_of_the_last_frame_is_still_drawn(run_dir):
     (["--vary", "alpha=0.01,0.02", "--set", "alpha=0.5"],
      "error: --set alpha=0.5 and --vary alpha: both give alpha, and each member runs at its "
      "--vary value; drop one of them"),
-], ids=["a:b:n:extra", "log:a:b:n:extra", "twice", "also --set"])
+    (["--vary", "wall.A=1,2", "--set", "wall={A=3}"],
+     "error: --set wall={A=3} and --vary wall.A: both give wall.A"),
+], ids=["a:b:n:extra", "log:a:b:n:extra", "twice", "also --set", "its table --set"])
 def test_a_malformed_or_repeated_vary_is_refused(given, message, tmp_path, capsys, no_build):
     argv = ["ensemble", "still_tank", *TINY, "--out", str(tmp_path / "ens"), *given]
     assert exit_code(argv) == 2
