@@ -26,8 +26,8 @@ def test_inside_the_box_the_words_follow_the_standard_error():
 
 
 def test_a_value_within_a_standard_error_of_its_bound_is_said_to_be_near_it():
-    # the Birnbaum fit from the case's start of 2026-12-21 (with LM's pattern search) ended at
-    # tau_y 4.87 +- 0.16 with the bound at 5: inside the box, but the box may be holding it
+    # a first Birnbaum run of 2026-12-21 ended so (tau_y 4.87 +- 0.16 with the bound at 5):
+    # inside the box, but the box may be holding it
     lines = report.identifiability(NAMES, [16.61, 1.111, 4.87], [0.16, 0.0083, 0.16],
                                    [[1, -0.76, 0], [-0.76, 1, 0], [0, 0, 1]], bounds=BOUNDS)
     assert "near" not in lines[0] and "bound" not in lines[1]
