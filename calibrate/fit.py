@@ -261,10 +261,8 @@ class Fit(Evaluations):
                 # a minimum only where the gradient is small: at a rough cost (a chaotic run's
                 # finite differences) LM also runs out of steps far from one, so it looks
                 # around first, without derivatives
-                z_found, found = (self.pattern_search(z, r, log) if method == "lm"
-                                  else (None, None))
-                if found is not None:
-                    patterns.append(dict(found, iter=it))
+                z_found, found = self.pattern_search(z, r, log)   # (only LM rejects steps)
+                patterns.append(dict(found, iter=it))
                 if z_found is not None:   # LM goes on from there, on a new Jacobian
                     z, single = jnp.asarray(z_found, z.dtype), self._trial
                     J, updated, rejected, small, state = None, 0, 0, 0, init(z)
@@ -276,8 +274,7 @@ class Fit(Evaluations):
                         f"Jacobian lowered the cost; a minimum if that is small, else a cost "
                         f"too rough here for its Jacobian" if g0 > 0 else
                         f"{MAX_REJECTED} rejected steps in a row (a minimum, to rounding)")
-                if found is not None:
-                    stop += f", and no point of a pattern search {steps} % away was lower"
+                stop += f", and no point of a pattern search {steps} % away was lower"
                 break
         if J is None or updated:  # the covariance needs a computed Jacobian at z
             J, (r, (pred, aux)), _ = jac_at(z)

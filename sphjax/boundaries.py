@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from . import kernels
 from . import pairs as pairs_mod
+from .physics import continuity, pressure, viscosity
 
 Q_MIN = 0.01
 EPS_SUPPORT = 1e-6  # of the kernel's peak W(0), see wall_pressure
@@ -69,8 +70,6 @@ def wall_continuity(pairs, f, two_phase: bool = False):
     kg/m^3/s once summed. The boundary particles carry water's rho0 and mass; in eq. 13 only
     their volume m_b / rho_b enters, so a sediment particle is compressed by a wall as by its
     own phase (with eq. 12 it would get m_b = 1000 dp^2 instead of ~1650 dp^2: 0.61x)."""
-    from .physics import continuity
-
     form = continuity.two_phase if two_phase else continuity.single_phase
     return form(pairs, f, 0, grad_f=pairs.f_wall)
 
@@ -83,8 +82,6 @@ def wall_friction(pairs, f, n_fluid: int, h: float, two_phase: bool = False):
     two_phase: the boundary particle also takes the fluid particle's density, with its own volume
     (m_b -> rho_i m_b / rho_b): a mirror of particle i, of either phase (eq. 10's
     4 m_b / (rho_i + rho_b)^2 with water's m_b, rho_b is 0.94x of it for sediment)."""
-    from .physics import viscosity
-
     if not two_phase:
         return viscosity.laminar(pairs, f, n_fluid, h, grad_f=pairs.f_wall, mu_j=pairs.own(f.mu))
     rho_i = pairs.own(f.rho)
@@ -111,8 +108,6 @@ def wall_support(pairs, f, n_fluid: int, two_phase: bool = False):
     than by its own phase: the still two-phase tank's bottom sediment row started at +40 m/s^2
     (dp 0.01) instead of the lattice's -0.4 of every other row (tests/physics/test_walls.py).
     """
-    from .physics import pressure
-
     if two_phase:
         bracket = pressure.two_phase_bracket(pairs, f)
     else:

@@ -184,7 +184,9 @@ def _viscous_top(cfg):
 def timestep(cfg) -> float:
     """dt_max of the case at t = 0 (eq. 19-21 and the viscous limit); a viscosity whose viscous
     limit leaves too small a step is refused (in `validate`: before any output is made)."""
-    h = cfg["h_over_dp"] * cfg["dp"]
+    from .case import h_of   # (case imports this module)
+
+    h = h_of(cfg)
     key, rho_over_mu = _viscous_top(cfg)
     bound = dict(max_accel=cfg["gravity"] or 1.0, max_c=cfg["c0"], max_m=0.0,
                  alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])

@@ -26,8 +26,9 @@ def _run(args) -> int:
 
 def check_out(text, default: str | None = None) -> Path | None:
     """--out (without it, `default`) as a directory that can be made or written into: refused
-    now, not after the run, when the empty name (once taken for the default) or a file on its
-    path would end in a traceback (as `sphjax calibrate`'s --out, calibrate/cli.py)."""
+    now, not after the run or the fit (`sphjax calibrate` checks its --out with it too), when
+    the empty name (once taken for the default) or a file on its path would end in a
+    traceback."""
     if text is None and default is None:
         return None
     shown = f"--out {text!r}" if text is not None else f"--out (default {default!r})"

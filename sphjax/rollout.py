@@ -74,12 +74,13 @@ def scan_steps(step, state, params, nbrs, n_steps: int, *, observe=None, checkpo
         state = prime(state, params, nbrs)
     body_step = jax.checkpoint(step, policy=SAVE_NEIGHBORS) if checkpoint else step
     t0, dt = state.time, getattr(step, "dt", None)
+    dt = None if dt is None else jnp.asarray(dt, t0.dtype)
 
     def body(carry, k):
         st, nb, rep = carry
         st, nb, diag = body_step(st, params, nb)
         if dt is not None:
-            st = st.replace(time=t0 + (k + 1).astype(t0.dtype) * jnp.asarray(dt, t0.dtype))
+            st = st.replace(time=t0 + (k + 1).astype(t0.dtype) * dt)
         newly = diag["bad"] & (rep["first_bad_step"] < 0)
         new_rep = dict(
             min_dt_bound=jnp.minimum(rep["min_dt_bound"], diag["dt_bound"]),
