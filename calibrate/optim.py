@@ -73,10 +73,12 @@ def levenberg_marquardt(damping: float = 1e-2, project=_identity, max_step: floa
         dz = -jnp.linalg.solve(a, g)
         dz = dz * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(dz)), 1e-30))
         dz = project(z + dz) - z
-        cost0, cost1 = 0.5 * r @ r, cost_fn(z + dz)
+        # summed as the fit's cost_fn sums (Evaluations._cost): a dot product rounds otherwise
+        cost0, cost1 = 0.5 * jnp.sum(r * r), cost_fn(z + dz)
         predicted = -(g @ dz + 0.5 * dz @ jtj @ dz)
         rho = (cost0 - cost1) / jnp.maximum(predicted, 1e-30)
-        accepted = (rho > 0) & jnp.isfinite(cost1)
+        # a step the bounds cut to nothing is no step, whatever the rounding of cost1 says
+        accepted = (rho > 0) & jnp.isfinite(cost1) & jnp.any(dz != 0)
         shrink = jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
         new = LMState(jnp.where(accepted, state.damping * shrink, state.damping * state.nu),
                       jnp.where(accepted, 2.0, state.nu * 2.0).astype(z.dtype),

@@ -49,6 +49,20 @@ def test_lm_stalls_at_a_minimum_and_not_far_from_it():
     assert not bool(accepted) and not optim.stalled(st, float(cost(z)), 0.01)
 
 
+def test_lm_rejects_a_step_the_bounds_cut_to_nothing():
+    """At a bound the gradient pushes through, the projected step is zero: LM must not accept
+    it on a cost that reads a rounding lower (before, it moved nowhere and called that a step)."""
+    res = lambda z: z - 2.0                  # the minimum lies beyond the bound z <= 1
+    cost = lambda z: 0.5 * jnp.sum(res(z) ** 2)
+    init, update = optim.levenberg_marquardt(project=lambda z: jnp.minimum(z, 1.0))
+    z = jnp.array([1.0])
+    st = init(z)
+    z_new, st, accepted = update(res(z), jax.jacfwd(res)(z), st, z,
+                                 lambda z: cost(z) * (1.0 - 1e-6))   # a rounding's gain
+    assert not bool(accepted)
+    assert float(z_new[0]) == 1.0 and float(st.damping) > 1e-2   # damped, for a shorter try
+
+
 def test_twin_two_parameters_recovers_truth_without_retrace():
     """The twin experiment, small: both Bingham-Cross parameters from 3x the truth, with the
     default --jacobian auto, which keeps the exact Jacobian on this smooth rollout. (float32 at
