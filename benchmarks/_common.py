@@ -59,12 +59,15 @@ def compiled_chunk(scene, particles, params, steps: int):
     return (lambda: run(state, params, nbrs)), nbrs
 
 
-def print_rows(rows, columns):
-    """JSON lines were printed as measured; here the table: columns = [(header, format fn)]."""
-    print("\n| " + " | ".join(h for h, _ in columns) + " |")
-    print("|" + "---|" * len(columns))
+def print_rows(rows, columns, title=None, file=None):
+    """JSON lines were printed as measured; here the table: columns = [(header, format fn)],
+    under its title when given, to file (default stdout)."""
+    if title:
+        print(title, file=file)
+    print("\n| " + " | ".join(h for h, _ in columns) + " |", file=file)
+    print("|" + "---|" * len(columns), file=file)
     for r in rows:
-        print("| " + " | ".join(fmt(r) for _, fmt in columns) + " |")
+        print("| " + " | ".join(fmt(r) for _, fmt in columns) + " |", file=file)
 
 
 def emit(row):

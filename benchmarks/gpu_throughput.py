@@ -18,6 +18,7 @@ particles run last.
 """
 import argparse
 import math
+import os
 import time
 import traceback
 
@@ -81,12 +82,22 @@ def forward(n: float, steps: int) -> dict:
         raise SystemExit(f"the forward chunk syncs to the host: {syncs}")
     first, t = time_call(chunk, state, params, nbrs)
     _, new_nbrs, rep, _ = chunk(state, params, nbrs)
-    mem = chunk.lower(state, params, nbrs).compile().memory_analysis()
+    mem = _memory(chunk, state, params, nbrs)
     return dict(case="dam_break", mode="forward", n_fluid=scene.n_fluid, members=1,
                 steps=steps, dp=scene.dp, step_ms=1e3 * t / steps, compile_s=first - t,
                 particle_steps_per_s=scene.n_fluid * steps / t,
                 temp_MB=mem.temp_size_in_bytes / 2**20 if mem else None,
                 overflow=overflowed(new_nbrs), unstable=int(rep["first_bad_step"]) >= 0)
+
+
+def _memory(fn, *args):
+    """XLA's memory accounting of fn's compiled program, or None where this JAX's backend gives
+    none or fails to (the row's timings are kept either way)."""
+    try:
+        return fn.lower(*args).compile().memory_analysis()
+    except Exception:  # noqa: BLE001 - an accounting, not a measurement: the row goes on
+        traceback.print_exc()
+        return None
 
 
 def value_and_grad(n: float, steps: int) -> dict:
@@ -114,7 +125,7 @@ def lab_ensemble(members: int, dp: float, frames: int) -> dict:
                 steps=timed_steps, dp=dp, step_ms=1e3 * t / timed_steps,
                 compile_s=out["first_chunk_s"] - t / (scene.n_frames - 1),
                 particle_steps_per_s=members * scene.n_fluid * timed_steps / t, temp_MB=None,
-                devices=out["devices"])
+                devices=out["devices"], reallocations=out["reallocations"])
 
 
 def main():
@@ -125,7 +136,10 @@ def main():
     ap.add_argument("--grad-n", type=float)
     ap.add_argument("--members", type=int)
     ap.add_argument("--lab-dp", type=float)
-    ap.add_argument("--budget-s", type=float, help="start no row after this many seconds")
+    ap.add_argument("--budget-s", type=float,
+                    help="seconds from the start (gpu.sh's, else this script's): no row starts "
+                         "that would not end within them, by the last row's time")
+    ap.add_argument("--table", help="the Markdown table, written again after every row")
     a = ap.parse_args()
     small = dict(n=[5e3, 1e4, 2e4], steps=20, grad_n=5e3, members=8, lab_dp=0.02)
     full = dict(n=[1e4, 1e5, 1e6, 2e6, 4e6], steps=100, grad_n=1e5, members=64, lab_dp=0.007)
@@ -144,30 +158,50 @@ def main():
     todo.append((dict(case="lab_gate", mode="ensemble", members=cfg["members"], dp=cfg["lab_dp"]),
                  lambda: lab_ensemble(cfg["members"], cfg["lab_dp"], frames=3)))
     todo += [fwd(n) for n in cfg["n"] if n > LARGE_N]
-    rows = measure_rows(todo, a.budget_s)
-    print(f"\n{dev.device_kind} ({dev.platform}), float32; no host sync inside a forward chunk "
-          f"(checked on its jaxpr)")
-    print_rows(rows, [("case", lambda r: r["case"]), ("mode", lambda r: r["mode"]),
-                      ("fluid particles", lambda r: _fmt(r, "n_fluid", "{:,}")),
-                      ("members", lambda r: _fmt(r, "members", "{}")),
-                      ("dp (m)", lambda r: _fmt(r, "dp", "{:.3g}")),
-                      ("steps timed", lambda r: _fmt(r, "steps", "{}")),
-                      ("ms / step", lambda r: _fmt(r, "step_ms", "{:.3g}")),
-                      ("fluid particle-steps/s", lambda r: _fmt(r, "particle_steps_per_s", "{:.3g}")),
-                      ("compile (s)", lambda r: _fmt(r, "compile_s", "{:.1f}")),
-                      ("temp memory (MB)", lambda r: _fmt(r, "temp_MB", "{:.0f}")),
-                      ("row wall (s)", lambda r: _fmt(r, "wall_s", "{:.0f}")),
-                      ("note", _note)])
+    def table(rows, out=None):
+        title = (f"{dev.device_kind} ({dev.platform}), jax {jax.__version__}, float32; no host "
+                 f"sync inside a forward chunk (checked on its jaxpr)")
+        print_rows(rows, COLUMNS, title=title, file=out)
+
+    def each_row(rows):  # the table so far, on disk: a run cut off by its lease keeps it
+        if a.table:
+            with open(a.table, "w") as out:
+                table(rows, out)
+
+    rows = measure_rows(todo, a.budget_s, on_row=each_row)
+    print()
+    table(rows)
 
 
-def measure_rows(todo, budget_s=None) -> list[dict]:
-    """Each (what, measure) in turn, its row printed as soon as it is measured. A row that fails
-    (out of memory, an error of this JAX) is kept with its error and the next one runs; once
-    budget_s seconds have gone, the rows left are listed as skipped (a lease has its limit)."""
-    rows, t0 = [], time.perf_counter()
+COLUMNS = [("case", lambda r: r["case"]), ("mode", lambda r: r["mode"]),
+           ("fluid particles", lambda r: _fmt(r, "n_fluid", "{:,}")),
+           ("members", lambda r: _fmt(r, "members", "{}")),
+           ("dp (m)", lambda r: _fmt(r, "dp", "{:.3g}")),
+           ("steps timed", lambda r: _fmt(r, "steps", "{}")),
+           ("ms / step", lambda r: _fmt(r, "step_ms", "{:.3g}")),
+           ("fluid particle-steps/s", lambda r: _fmt(r, "particle_steps_per_s", "{:.3g}")),
+           ("compile (s)", lambda r: _fmt(r, "compile_s", "{:.1f}")),
+           ("temp memory (MB)", lambda r: _fmt(r, "temp_MB", "{:.0f}")),
+           ("row wall (s)", lambda r: _fmt(r, "wall_s", "{:.0f}")),
+           ("note", lambda r: _note(r))]
+
+
+def measure_rows(todo, budget_s=None, on_row=None, started=None) -> list[dict]:
+    """Each (what, measure) in turn, its row printed as soon as it is measured (and on_row(rows)
+    called). A row that fails (out of memory, an error of this JAX) is kept with its error and
+    the next one runs. budget_s: seconds from `started` (time.time(); default: gpu.sh's start,
+    $GPU_SH_START, else now) within which every row must end (a lease has its limit): a row
+    whose expected time (`_expected_s`: a forward row's from the last forward row, scaled by N;
+    another's the last row's) would pass it is listed as skipped, and so is every row after."""
+    rows = []
+    if started is None:
+        started = float(os.environ.get("GPU_SH_START", time.time()))
+    last = {}  # "forward" and "any": (what, wall seconds) of the last such row measured
     for what, measure in todo:
-        if budget_s is not None and time.perf_counter() - t0 > budget_s:
-            rows.append(dict(what, skipped=f"over the {budget_s:g} s budget"))
+        left = None if budget_s is None else budget_s - (time.time() - started)
+        if left is not None and (left <= 0 or (last and _expected_s(last, what) > left)
+                                 or (rows and "skipped" in rows[-1])):
+            rows.append(dict(what, skipped=f"would end past the {budget_s:g} s budget"))
         else:
             t1 = time.perf_counter()
             try:
@@ -177,8 +211,22 @@ def measure_rows(todo, budget_s=None) -> list[dict]:
                 row = dict(what, error=f"{type(ex).__name__}: {ex}".splitlines()[0][:200])
             row["wall_s"] = time.perf_counter() - t1
             rows.append(row)
+            last["any"] = (what, row["wall_s"])
+            if what.get("mode") == "forward":
+                last["forward"] = last["any"]
         emit(rows[-1])
+        if on_row is not None:
+            on_row(rows)
     return rows
+
+
+def _expected_s(last, what) -> float:
+    """A row's expected wall time: a forward row's from the last forward row's, scaled by N (the
+    build, the list's allocation and the run all grow about linearly), another's the last row's."""
+    if what.get("mode") == "forward" and "forward" in last:
+        prev, wall = last["forward"]
+        return wall * what["n"] / prev["n"] if prev.get("n") and what.get("n") else wall
+    return last["any"][1]
 
 
 def _fmt(row, key, spec):
@@ -191,6 +239,8 @@ def _fmt(row, key, spec):
 def _note(row):
     return " ".join(x for x in ("OVERFLOW" if row.get("overflow") else "",
                                 "UNSTABLE" if row.get("unstable") else "",
+                                f"{row['reallocations']} list reallocation(s) (a recompile may "
+                                f"be in the timed frames)" if row.get("reallocations") else "",
                                 f"failed: {row['error']}" if "error" in row else "",
                                 f"skipped: {row['skipped']}" if "skipped" in row else "") if x)
 

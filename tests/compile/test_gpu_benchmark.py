@@ -40,3 +40,27 @@ def test_a_failing_row_is_listed_and_the_next_still_runs():
     rows = gt.measure_rows([(dict(case="c", mode="forward"), lambda: ran.append(1) or {})] * 2,
                            budget_s=-1.0)
     assert ran == [] and all("skipped" in r for r in rows)
+
+
+def test_a_row_that_would_end_past_the_budget_is_skipped_and_each_row_is_reported():
+    """A lease ends the command at its limit: a row whose expected time (the last forward row's,
+    scaled by N) passes the budget is not started, nor any after it; on_row sees every row as it
+    comes (gpu_throughput.py rewrites its table file there)."""
+    import time
+    seen = []
+
+    def quick():
+        time.sleep(0.05)
+        return dict(case="d", mode="forward", x=1)
+
+    todo = [(dict(case="d", mode="forward", n=1e4), quick),
+            (dict(case="d", mode="ensemble", members=2), quick),
+            (dict(case="d", mode="forward", n=1e6), quick),     # expected 100 x 0.05 s = 5 s
+            (dict(case="d", mode="forward", n=1e4), quick)]
+    rows = gt.measure_rows(todo, budget_s=2.0, on_row=lambda rows: seen.append(len(rows)),
+                           started=time.time())
+    assert [("skipped" in r) for r in rows] == [False, False, True, True]
+    assert rows[0]["x"] == 1 and seen == [1, 2, 3, 4]
+    # with room for it, the same row runs
+    rows = gt.measure_rows(todo[:3], budget_s=60.0, started=time.time())
+    assert all("skipped" not in r for r in rows)

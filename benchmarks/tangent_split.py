@@ -1,0 +1,99 @@
+"""Where one tangent's time goes: the fit's one-tangent program with the tangent of one pass left out.
+
+    taskset -c 0 python benchmarks/tangent_split.py [--dp 0.02] [--t-end 0.1] [--repeats 5]
+
+Lab case, the fit's loss (as benchmarks/grad_cost.py) with respect to (mu_B, tau_B), one tangent
+(jax.jvp along (1, 1)): what each device runs when `sphjax calibrate` spreads the tangents, one
+per core (calibrate/spread.py), hence `taskset -c 0` and one CPU device. Programs, each timed
+against the forward rollout in alternated rounds (medians of the per-round ratios):
+  - tangent: the whole tangent program (primal and tangent);
+  - no fluid-pass tangent: the fluid pairs' sums (pairs.reduce_slots of make_rates' one pass over
+    every row's slots: pressure, artificial and laminar viscosity, continuity, density diffusion,
+    XSPH) under jax.lax.stop_gradient;
+  - no wall-pass tangent: the same for the wall rows' pass (repulsion, the walls' pressure,
+    friction and continuity).
+The difference from the whole is that pass's own tangent; what neither removes is shared (the
+pair geometry, the rheology's velocity gradient and viscosity, the walls' Adami pressure, the
+integrator) plus the primal. A diagnostic, not a gradient: the left-out tangents are wrong.
+Prints JSON and a Markdown table; asserts nothing.
+"""
+import argparse
+import json
+import os
+
+os.environ.setdefault("JAX_NUM_CPU_DEVICES", "1")  # noqa: E402 (before jax is imported)
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _common import alternated
+
+from sphjax import pairs
+
+PASSES = {"fluid": 3, "wall": 2}  # make_rates' reduce_slots calls, told apart by their arity
+
+
+def without_tangent_of(which):
+    """pairs.reduce_slots with its sums cut from the tangent for one pass (None: none)."""
+    plain = pairs.reduce_slots
+
+    def reduce_slots(*exprs):
+        out = plain(*exprs)
+        return jax.lax.stop_gradient(out) if len(exprs) == PASSES.get(which) else out
+    return reduce_slots
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--dp", type=float, default=0.02)
+    ap.add_argument("--t-end", type=float, default=0.1)
+    ap.add_argument("--repeats", type=int, default=5)
+    a = ap.parse_args()
+    from calibrate.fit import Fit
+    from calibrate.twin import synthetic
+    from sphjax import case
+
+    cfg = case.load("lab_gate", [f"dp={a.dp}", f"t_end={a.t_end}"])
+    fit = Fit(cfg, synthetic(cfg), ["sediment.mu_B", "sediment.tau_B"],
+              bounds=[[0.05, 5.0], [5.0, 500.0]], log=lambda *_: None)
+    z = np.asarray(fit.to_z([0.3, 60.0]))
+    plain = pairs.reduce_slots
+    tangents = {}  # the loss's derivative along (1, 1) by each: the passes left out differ
+
+    def one_tangent(z):
+        return jax.jvp(lambda z: fit._cost_aux(z, fit.data, tangent=True)[0], (z,),
+                       (jnp.ones_like(z),))
+
+    calls = {"forward": jax.jit(lambda z: fit._cost_aux(z, fit.data)[0])}
+    jax.block_until_ready(calls["forward"](z))
+    for name, which in (("tangent", None), ("no fluid-pass tangent", "fluid"),
+                        ("no wall-pass tangent", "wall")):
+        pairs.reduce_slots = without_tangent_of(which)
+        jax.clear_caches()  # the rollout's inner jitted functions are traced anew, patched
+        try:  # traced and compiled under the patch
+            f = jax.jit(lambda z: one_tangent(z))  # a new function: traced anew
+            tangents[name] = float(jax.block_until_ready(f(z))[1])
+        finally:
+            pairs.reduce_slots = plain
+        calls[name] = f
+    runs = alternated({k: (lambda f=f: f(z)) for k, f in calls.items()}, a.repeats)
+    ratio = {k: float(np.median(np.array(v) / np.array(runs["forward"])))
+             for k, v in runs.items() if k != "forward"}
+    out = dict(n_fluid=fit.scene.n_fluid, devices=f"{jax.local_device_count()} cpu",
+               seconds={k: float(np.median(v)) for k, v in runs.items()},
+               ratio_to_forward=ratio, derivative=tangents,
+               fluid_pass_tangent=ratio["tangent"] - ratio["no fluid-pass tangent"],
+               wall_pass_tangent=ratio["tangent"] - ratio["no wall-pass tangent"])
+    out["shared_and_primal"] = ratio["tangent"] - out["fluid_pass_tangent"] - out["wall_pass_tangent"]
+    print(json.dumps(out))
+    print("\n| program | seconds | forward runs |")
+    print("|---|---|---|")
+    for k, v in runs.items():
+        print(f"| {k} | {np.median(v):.3f} | {ratio.get(k, 1.0):.2f} |")
+    print(f"\nthe fluid pass's own tangent {out['fluid_pass_tangent']:.2f} forward runs, the wall "
+          f"pass's {out['wall_pass_tangent']:.2f}, the rest (shared tangents and the primal) "
+          f"{out['shared_and_primal']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
