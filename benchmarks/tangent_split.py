@@ -11,7 +11,9 @@ against the forward rollout in alternated rounds (medians of the per-round ratio
     every row's slots: pressure, artificial and laminar viscosity, continuity, density diffusion,
     XSPH) under jax.lax.stop_gradient;
   - no wall-pass tangent: the same for the wall rows' pass (repulsion, the walls' pressure,
-    friction and continuity).
+    friction and continuity);
+  - no rheology tangent: the velocity gradient of the sediment's viscosity (rheology.
+    velocity_gradient) under stop_gradient (mu's tangent then only its direct one in mu_B, tau_B).
 The difference from the whole is that pass's own tangent; what neither removes is shared (the
 pair geometry, the rheology's velocity gradient and viscosity, the walls' Adami pressure, the
 integrator) plus the primal. A diagnostic, not a gradient: the left-out tangents are wrong.
@@ -29,18 +31,22 @@ import numpy as np
 from _common import alternated
 
 from sphjax import pairs
+from sphjax.physics import rheology
 
 PASSES = {"fluid": 3, "wall": 2}  # make_rates' reduce_slots calls, told apart by their arity
 
 
-def without_tangent_of(which):
-    """pairs.reduce_slots with its sums cut from the tangent for one pass (None: none)."""
-    plain = pairs.reduce_slots
-
+def without_tangent_of(which, plain_reduce, plain_gradient):
+    """(pairs.reduce_slots, rheology.velocity_gradient) with one pass's results cut from the
+    tangent (which: "fluid", "wall", "rheology" or None)."""
     def reduce_slots(*exprs):
-        out = plain(*exprs)
+        out = plain_reduce(*exprs)
         return jax.lax.stop_gradient(out) if len(exprs) == PASSES.get(which) else out
-    return reduce_slots
+
+    def velocity_gradient(*args, **kw):
+        out = plain_gradient(*args, **kw)
+        return jax.lax.stop_gradient(out) if which == "rheology" else out
+    return reduce_slots, velocity_gradient
 
 
 def main():
@@ -57,7 +63,7 @@ def main():
     fit = Fit(cfg, synthetic(cfg), ["sediment.mu_B", "sediment.tau_B"],
               bounds=[[0.05, 5.0], [5.0, 500.0]], log=lambda *_: None)
     z = np.asarray(fit.to_z([0.3, 60.0]))
-    plain = pairs.reduce_slots
+    plain = pairs.reduce_slots, rheology.velocity_gradient
     tangents = {}  # the loss's derivative along (1, 1) by each: the passes left out differ
 
     def one_tangent(z):
@@ -67,14 +73,14 @@ def main():
     calls = {"forward": jax.jit(lambda z: fit._cost_aux(z, fit.data)[0])}
     jax.block_until_ready(calls["forward"](z))
     for name, which in (("tangent", None), ("no fluid-pass tangent", "fluid"),
-                        ("no wall-pass tangent", "wall")):
-        pairs.reduce_slots = without_tangent_of(which)
+                        ("no wall-pass tangent", "wall"), ("no rheology tangent", "rheology")):
+        pairs.reduce_slots, rheology.velocity_gradient = without_tangent_of(which, *plain)
         jax.clear_caches()  # the rollout's inner jitted functions are traced anew, patched
         try:  # traced and compiled under the patch
             f = jax.jit(lambda z: one_tangent(z))  # a new function: traced anew
             tangents[name] = float(jax.block_until_ready(f(z))[1])
         finally:
-            pairs.reduce_slots = plain
+            pairs.reduce_slots, rheology.velocity_gradient = plain
         calls[name] = f
     runs = alternated({k: (lambda f=f: f(z)) for k, f in calls.items()}, a.repeats)
     ratio = {k: float(np.median(np.array(v) / np.array(runs["forward"])))
@@ -83,16 +89,16 @@ def main():
                seconds={k: float(np.median(v)) for k, v in runs.items()},
                ratio_to_forward=ratio, derivative=tangents,
                fluid_pass_tangent=ratio["tangent"] - ratio["no fluid-pass tangent"],
-               wall_pass_tangent=ratio["tangent"] - ratio["no wall-pass tangent"])
-    out["shared_and_primal"] = ratio["tangent"] - out["fluid_pass_tangent"] - out["wall_pass_tangent"]
+               wall_pass_tangent=ratio["tangent"] - ratio["no wall-pass tangent"],
+               rheology_tangent=ratio["tangent"] - ratio["no rheology tangent"])
     print(json.dumps(out))
     print("\n| program | seconds | forward runs |")
     print("|---|---|---|")
     for k, v in runs.items():
         print(f"| {k} | {np.median(v):.3f} | {ratio.get(k, 1.0):.2f} |")
-    print(f"\nthe fluid pass's own tangent {out['fluid_pass_tangent']:.2f} forward runs, the wall "
-          f"pass's {out['wall_pass_tangent']:.2f}, the rest (shared tangents and the primal) "
-          f"{out['shared_and_primal']:.2f}")
+    print(f"\nleft out, each saves (forward runs): the fluid pass's tangent "
+          f"{out['fluid_pass_tangent']:.2f}, the wall pass's {out['wall_pass_tangent']:.2f}, the "
+          f"rheology's {out['rheology_tangent']:.2f}")
 
 
 if __name__ == "__main__":
