@@ -7,17 +7,18 @@ import jax
 import numpy as np
 
 
-def time_call(f, *args, repeats: int = 3):
-    """(first call s, median of `repeats` later calls s); the first includes compilation."""
+def time_call(f, *args, repeats: int = 3, result: bool = False):
+    """(first call s, median of `repeats` later calls s); the first includes compilation. With
+    result=True, (first, median, the last call's output): no extra call to read what it gave."""
     t0 = time.perf_counter()
-    jax.block_until_ready(f(*args))
+    out = jax.block_until_ready(f(*args))
     first = time.perf_counter() - t0
     runs = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(f(*args))
+        out = jax.block_until_ready(f(*args))
         runs.append(time.perf_counter() - t0)
-    return first, float(np.median(runs))
+    return (first, float(np.median(runs))) + ((out,) if result else ())
 
 
 def alternated(calls, rounds: int):

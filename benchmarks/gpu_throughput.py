@@ -80,8 +80,7 @@ def forward(n: float, steps: int) -> dict:
     syncs = host_syncs(chunk, state, params, nbrs)
     if syncs:
         raise SystemExit(f"the forward chunk syncs to the host: {syncs}")
-    first, t = time_call(chunk, state, params, nbrs)
-    _, new_nbrs, rep, _ = chunk(state, params, nbrs)
+    first, t, (_, new_nbrs, rep, _) = time_call(chunk, state, params, nbrs, result=True)
     mem = _memory(chunk, state, params, nbrs)
     return dict(case="dam_break", mode="forward", n_fluid=scene.n_fluid, members=1,
                 steps=steps, dp=scene.dp, step_ms=1e3 * t / steps, compile_s=first - t,

@@ -1,6 +1,8 @@
 """A fit's tangents and batch members spread over two CPU devices (calibrate/spread.py) give the
 one-device results, really run on both devices, and come back on one (the next single-device
-program is not compiled again)."""
+program is not compiled again). In float64: the spread must be the same arithmetic, and in float32
+the rollout's round-off, which each CPU's vector code orders its own way, grows to 1e-3 of the
+gradient on one machine and 1e-5 on another (measured), which says nothing of the spread."""
 import json
 import os
 import subprocess
@@ -12,6 +14,7 @@ ROOT = os.path.join(os.path.dirname(__file__), "../..")
 SPREAD = textwrap.dedent("""
     import json, jax
     jax.config.update("jax_num_cpu_devices", 2)
+    jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp, numpy as np
     from calibrate import jacobian
     from calibrate.fit import Fit
@@ -19,7 +22,8 @@ SPREAD = textwrap.dedent("""
     from sphjax import case
     from sphjax.ensemble import MEMBERS
 
-    cfg = case.load("lab_gate", ["dp=0.03", "t_end=0.06", f"sediment.mu_max={CAP}"])
+    cfg = case.load("lab_gate", ["dp=0.03", "t_end=0.06", "precision=float64",
+                                 f"sediment.mu_max={CAP}"])
     fit = Fit(cfg, synthetic(cfg, truth=TRUTH), list(TRUTH), bounds=BOUNDS, log=lambda s: None)
     z = np.asarray(fit.to_z(2 * np.array(list(TRUTH.values()))))
     cost = lambda z: fit._cost_aux(z, fit.data, tangent=True)[0]
@@ -60,7 +64,9 @@ def test_tangents_and_batches_spread_over_two_devices_equal_one_device():
     assert out["on_one_device"] == [1, 1, 1]   # _call brings the results to one device
     assert out["res_compiles"] == 1            # so the forward run is compiled once
     assert out["grad_scale"] > 0
-    # float32: one tangent per program against two vmapped, 2 members against 3 (another
-    # order of the reductions): measured 2e-5, 4e-6 and 8e-5 of the largest entry
-    assert out["grad"] < 3e-4 and out["jac"] < 3e-4, out
-    assert out["batch"] < 5e-4, out
+    # float64: one tangent per program against two vmapped, 2 members against 3 (another
+    # order of the reductions): measured 3e-13, 4e-15 and 4e-13 of the largest entry (in
+    # float32 8.8e-4, 1.7e-3 and 2.6e-4 on this project's CPU of 2026-12-23, 2e-5, 4e-6 and
+    # 8e-5 on an earlier one)
+    assert out["grad"] < 1e-9 and out["jac"] < 1e-9, out
+    assert out["batch"] < 1e-9, out
