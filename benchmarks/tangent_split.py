@@ -14,9 +14,9 @@ against the forward rollout in alternated rounds (medians of the per-round ratio
     friction and continuity);
   - no rheology tangent: the velocity gradient of the sediment's viscosity (rheology.
     velocity_gradient) under stop_gradient (mu's tangent then only its direct one in mu_B, tau_B).
-The difference from the whole is that pass's own tangent; what neither removes is shared (the
-pair geometry, the rheology's velocity gradient and viscosity, the walls' Adami pressure, the
-integrator) plus the primal. A diagnostic, not a gradient: the left-out tangents are wrong.
+The difference from the whole is that part's own tangent; what none removes is shared (the
+pair geometry, the rheology's viscosity, the walls' Adami pressure, the integrator) plus the
+primal. A diagnostic, not a gradient: the left-out tangents are wrong.
 Prints JSON and a Markdown table; asserts nothing.
 """
 import argparse

@@ -2,7 +2,7 @@
 one-device results, really run on both devices, and come back on one (the next single-device
 program is not compiled again). In float64: the spread must be the same arithmetic, and in float32
 the rollout's round-off, which each CPU's vector code orders its own way, grows to 1e-3 of the
-gradient on one machine and 1e-5 on another (measured), which says nothing of the spread."""
+gradient on one machine and 2e-5 on another (measured), which says nothing of the spread."""
 import json
 import os
 import subprocess
