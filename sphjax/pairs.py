@@ -136,25 +136,34 @@ def build(position, velocity, idx, *, n_fluid: int, h: float, key=None, flat=Fal
 
 
 def build_wall(position, velocity, wall_idx, rows, *, n_fluid: int, h: float, key=None,
-               flat=False) -> Pairs:
+               flat=False, boundary=None) -> Pairs:
     """Pairs of the fluid rows `rows` (W,) with their boundary neighbours `wall_idx` (W, S)
     (neighbors.Neighbors): the wall terms' pass (fluid is all false; a padding row or slot,
-    index N, is masked out). `own` reads the rows' values."""
+    index N, is masked out). `own` reads the rows' values. boundary: (position, velocity) of the
+    boundary particles alone, (N - Nf, 2) each, read for the neighbours (else rows Nf on of
+    position and velocity): the same values, but a tangent that is zero where the walls' motion
+    does not depend on the differentiated parameters (their positions and velocities then need no
+    gather of a tangent: the lab case's fit's one-tangent program 0.93-0.94 of its time)."""
     n = position.shape[0]
     wall = wall_idx < n
     jc = jnp.where(wall, wall_idx, 0)
     own = jnp.minimum(rows, n - 1)
     x, y = position[:, 0], position[:, 1]
-    rx = take(x, own, flat)[:, None] - take(x, jc, flat)
-    ry = take(y, own, flat)[:, None] - take(y, jc, flat)
+    u, v = velocity[:, 0], velocity[:, 1]
+    if boundary is None:
+        xb, yb, ub, vb, jb = x, y, u, v, jc
+    else:
+        (xb, yb), (ub, vb) = boundary[0].T, boundary[1].T
+        jb = jnp.where(wall, wall_idx - n_fluid, 0)
+    rx = take(x, own, flat)[:, None] - take(xb, jb, flat)
+    ry = take(y, own, flat)[:, None] - take(yb, jb, flat)
     r2 = rx * rx + ry * ry
     q = safe_norm(r2) / h
     f = jnp.where(wall & (q < kernels.SUPPORT), kernels.f_over_r(q, h), 0.0)
-    u, v = velocity[:, 0], velocity[:, 1]
     zero = jnp.zeros_like(r2)
     return Pairs(j=jc, fluid=jnp.zeros_like(wall), wall=wall, rx=rx, ry=ry, r2=r2, w=zero, f=zero,
-                 f_wall=f, vx=take(u, own, flat)[:, None] - take(u, jc, flat),
-                 vy=take(v, own, flat)[:, None] - take(v, jc, flat), rows=own, key=key, flat=flat)
+                 f_wall=f, vx=take(u, own, flat)[:, None] - take(ub, jb, flat),
+                 vy=take(v, own, flat)[:, None] - take(vb, jb, flat), rows=own, key=key, flat=flat)
 
 
 def reduce_slots(*exprs):

@@ -148,7 +148,7 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
         if wall_rows is not None:
             with jax.named_scope("walls"):
                 pw = pairs_mod.build_wall(pos, vel, wall_idx, wall_rows, n_fluid=nf, h=h, key=key,
-                                          flat=flat_gathers)
+                                          flat=flat_gathers, boundary=(wall_pos, wall_vel))
                 wall_acc, wall_drho = pairs_mod.reduce_slots(*wall_terms(pw))
             acc = tuple(a.at[wall_rows].add(b, mode="drop") for a, b in zip(acc, wall_acc))
             if wall_drho is not None:
