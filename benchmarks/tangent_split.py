@@ -17,7 +17,8 @@ against the forward rollout in alternated rounds (medians of the per-round ratio
 The difference from the whole is that part's own tangent; what none removes is shared (the
 pair geometry, the rheology's viscosity, the walls' Adami pressure, the integrator) plus the
 primal. A diagnostic, not a gradient: the left-out tangents are wrong.
-Prints JSON and a Markdown table; asserts nothing.
+Prints JSON and a Markdown table; checks only that each timed program is the one it names (its
+derivative is the one printed).
 """
 import argparse
 import json
@@ -70,19 +71,24 @@ def main():
         return jax.jvp(lambda z: fit._cost_aux(z, fit.data, tangent=True)[0], (z,),
                        (jnp.ones_like(z),))
 
-    calls = {"forward": jax.jit(lambda z: fit._cost_aux(z, fit.data)[0])}
-    jax.block_until_ready(calls["forward"](z))
+    # Each program compiled ahead of time (jit(...).lower(z).compile()): a compiled object is
+    # never traced again. A jitted function would be traced and compiled anew once
+    # jax.clear_caches() had dropped its executable, with whatever patch was then in force (the
+    # twenty-fifth session's figures of this script timed the cut programs so).
+    calls = {"forward": jax.jit(lambda z: fit._cost_aux(z, fit.data)[0]).lower(z).compile()}
     for name, which in (("tangent", None), ("no fluid-pass tangent", "fluid"),
                         ("no wall-pass tangent", "wall"), ("no rheology tangent", "rheology")):
         pairs.reduce_slots, rheology.velocity_gradient = without_tangent_of(which, *plain)
         jax.clear_caches()  # the rollout's inner jitted functions are traced anew, patched
-        try:  # traced and compiled under the patch
-            f = jax.jit(lambda z: one_tangent(z))  # a new function: traced anew
-            tangents[name] = float(jax.block_until_ready(f(z))[1])
+        try:
+            f = jax.jit(lambda z: one_tangent(z)).lower(z).compile()
         finally:
             pairs.reduce_slots, rheology.velocity_gradient = plain
+        tangents[name] = float(jax.block_until_ready(f(z))[1])
         calls[name] = f
     runs = alternated({k: (lambda f=f: f(z)) for k, f in calls.items()}, a.repeats)
+    after = {k: float(calls[k](z)[1]) for k in tangents}  # the timed programs' own derivatives
+    assert after == tangents, (after, tangents)
     ratio = {k: float(np.median(np.array(v) / np.array(runs["forward"])))
              for k, v in runs.items() if k != "forward"}
     out = dict(n_fluid=fit.scene.n_fluid, devices=f"{jax.local_device_count()} cpu",

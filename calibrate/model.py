@@ -62,8 +62,13 @@ class ForwardModel:
         # gradient, a directional derivative) has the wall sub-lists whatever their share: the
         # wall terms' tangents over every slot cost more than the sub-lists' own pass (the lab
         # case at dp 0.02: its forward-mode gradient 0.77-0.85, where the forward alone would
-        # be 1.2x slower: BENCHMARKS "Gradient cost").
-        self.search_ad = dataclasses.replace(self.search, sublist_max_share=1.0)
+        # be 1.2x slower: BENCHMARKS "Gradient cost"), and no headroom beyond the 64 rows that
+        # every sub-list gets: a tangent's cost follows the rows (the lab case at dp 0.02 over
+        # 0.6 s: 320 rows instead of 448, its one-tangent program 0.87 of its time; its wall
+        # rows only fall from t = 0, the Birnbaum slump's grow from 64 to 115, inside 128). A
+        # run that outgrows them redoes itself with them grown (Evaluations._call).
+        self.search_ad = dataclasses.replace(self.search, sublist_max_share=1.0,
+                                             sublist_headroom=1.0)
         self.allocate(capacity_multiplier)
         frame_dt = scene.steps_per_frame * scene.dt
         self.n_frames = max(1, int(math.ceil(obs.t.max() / frame_dt - 1e-9)))

@@ -122,6 +122,7 @@ class NeighborSearch:
     capacity_multiplier: float = 1.25
     n_fluid: int = 0  # > 0: build the sub-lists (Neighbors.wall_rows etc.) with every list
     sublist_max_share: float = SUBLIST_MAX_SHARE  # no sub-lists above this share of wall rows
+    sublist_headroom: float = SUBLIST_HEADROOM  # x the rows a sub-list needs at allocation
 
     def _fn(self):
         return _neighbor_fn(tuple(self.box), self.cutoff, self.skin, self.capacity_multiplier)
@@ -239,7 +240,7 @@ class NeighborSearch:
         lists = {}
         for name, lo, hi, other in self._sublist_kinds(n):
             per_row = np.sum(other(idx[lo:hi]), axis=1)
-            w = SUBLIST_HEADROOM * np.count_nonzero(per_row) + 64 + 16 * int(extra_capacity)
+            w = self.sublist_headroom * np.count_nonzero(per_row) + 64 + 16 * int(extra_capacity)
             width = min(hi - lo, 64 * int(np.ceil(w / 64)))
             slots = per_row.max() + 2 + int(extra_capacity)
             slots = min(idx.shape[1], 4 * int(np.ceil(slots / 4)))

@@ -128,15 +128,26 @@ def test_differentiated_programs_run_on_the_wall_sub_lists_with_the_same_residua
     """The fit's forward runs on the case's list (this coarse lab case: no wall sub-lists, most
     rows touch a wall), its forward-mode programs on the same list with the sub-lists (their
     wall terms' tangents over every slot cost more): the same K and slots, and the residuals of
-    both to float32 round-off (the wall terms summed in another order)."""
+    both to float32 round-off (the wall terms summed in another order). Their sub-lists have no
+    headroom beyond the 64 rows every sub-list gets (a tangent's cost follows the rows): the
+    rows with a boundary neighbour + 64, fewer than a forward run's, and not outgrown."""
+    import dataclasses
+
     fit = small_fit
     plain, ad = fit.model.nbrs0, fit.model.nbrs0_ad
     assert plain.wall_idx is None and ad.wall_idx is not None
+    nf, idx = fit.scene.n_fluid, np.asarray(plain.idx)
+    need = int(np.sum(np.any((idx[:nf] >= nf) & (idx[:nf] < len(idx)), axis=1)))
+    roomy = dataclasses.replace(fit.model.search_ad, sublist_headroom=1.5).with_sublists(plain, 0)
+    assert ad.wall_idx.shape[0] == min(nf, 64 * -(-(need + 64) // 64))  # need + 64, in 64s
+    assert ad.wall_idx.shape[0] <= roomy.wall_idx.shape[0]  # (here both are capped at nf)
+    assert fit.model.search_ad.sublist_headroom == 1.0
     np.testing.assert_array_equal(np.asarray(plain.idx), np.asarray(ad.idx))
     assert plain.cell_list_capacity == ad.cell_list_capacity
     z = fit.to_z(2 * np.array(list(TRUTH.values())))
     r_plain, _ = fit._res(z)
     r_ad, jv, _ = fit._jvp(z, np.ones(len(z)))
+    assert fit.model.nbrs0_ad.wall_idx.shape == ad.wall_idx.shape  # not redone with them grown
     assert np.abs(np.asarray(r_plain)).max() > 1e-3 and np.all(np.isfinite(np.asarray(jv)))
     np.testing.assert_allclose(np.asarray(r_ad), np.asarray(r_plain), rtol=1e-4, atol=1e-6)
 

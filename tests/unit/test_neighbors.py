@@ -136,6 +136,36 @@ def test_a_sublist_overflow_grows_the_sublists_and_keeps_k():
     assert got == want and len(want) > nbrs.wall_idx.shape[0]
 
 
+
+def test_sublist_headroom_sizes_the_rows_and_every_wall_neighbour_is_listed():
+    """A sub-list gets headroom x the rows that need it + 64, in multiples of 64 (the fit's
+    differentiated programs ask for headroom 1.0, NeighborSearch.sublist_headroom): a water
+    column on a floor, ~3 of its 31-particle rows near the floor, sized with the default 1.5 and
+    with 1.0, both listing every boundary neighbour."""
+    import dataclasses
+    import math
+
+    sp = 0.008
+    col = np.stack(np.meshgrid(np.arange(sp / 2, 0.25, sp), np.arange(sp / 2, 0.5, sp)),
+                   -1).reshape(-1, 2)
+    nf = len(col)
+    x = np.arange(-0.02, 0.27, sp)
+    walls = np.concatenate([np.stack([x, np.full(len(x), -sp / 2)], 1),
+                            np.stack([x, np.full(len(x), -1.5 * sp)], 1)])
+    r = jnp.asarray(np.concatenate([col, walls]))
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(0.5, 0.7), cutoff=0.015, skin=0.005, n_fluid=nf)
+    rows = {}
+    for headroom in (1.5, 1.0):
+        nbrs = dataclasses.replace(s, sublist_headroom=headroom).allocate(r)
+        idx = np.asarray(nbrs.idx)
+        need = int(np.sum(np.any((idx[:nf] >= nf) & (idx[:nf] < len(r)), axis=1)))
+        rows[headroom] = nbrs.wall_idx.shape[0]
+        assert rows[headroom] == min(nf, 64 * math.ceil((headroom * need + 64) / 64))
+        assert _wall_lists_by_hand(nbrs, nf) == {
+            int(i): sorted(int(j) for j in np.asarray(nbrs.wall_idx)[k] if j < len(r))
+            for k, i in enumerate(np.asarray(nbrs.wall_rows)) if i < len(r)}
+    assert rows[1.0] < rows[1.5]
+
 IMPORT_CHECK = """
 import sys
 import sphjax.case, sphjax.rollout, sphjax.neighbors as n
