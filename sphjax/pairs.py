@@ -135,26 +135,23 @@ def build(position, velocity, idx, *, n_fluid: int, h: float, key=None, flat=Fal
                  key=key, flat=flat)
 
 
-def build_wall(position, velocity, wall_idx, rows, *, n_fluid: int, h: float, key=None,
-               flat=False, boundary=None) -> Pairs:
+def build_wall(position, velocity, boundary, wall_idx, rows, *, n_fluid: int, h: float,
+               key=None, flat=False) -> Pairs:
     """Pairs of the fluid rows `rows` (W,) with their boundary neighbours `wall_idx` (W, S)
     (neighbors.Neighbors): the wall terms' pass (fluid is all false; a padding row or slot,
     index N, is masked out). `own` reads the rows' values. boundary: (position, velocity) of the
-    boundary particles alone, (N - Nf, 2) each, read for the neighbours (else rows Nf on of
-    position and velocity): the same values, but a tangent that is zero where the walls' motion
-    does not depend on the differentiated parameters (their positions and velocities then need no
-    gather of a tangent: the lab case's fit's one-tangent program 0.93-0.94 of its time)."""
+    boundary particles alone, (N - Nf, 2) each, which the neighbours' are read from: the values of
+    rows Nf on of position and velocity, but with a tangent that is zero where the walls' motion
+    does not depend on the differentiated parameters (then no tangent is gathered for them: the
+    lab case's fit's one-tangent program 0.93-0.94 of its time)."""
     n = position.shape[0]
     wall = wall_idx < n
     jc = jnp.where(wall, wall_idx, 0)
+    jb = jnp.where(wall, wall_idx - n_fluid, 0)  # the same neighbours in the boundary's arrays
     own = jnp.minimum(rows, n - 1)
     x, y = position[:, 0], position[:, 1]
     u, v = velocity[:, 0], velocity[:, 1]
-    if boundary is None:
-        xb, yb, ub, vb, jb = x, y, u, v, jc
-    else:
-        (xb, yb), (ub, vb) = boundary[0].T, boundary[1].T
-        jb = jnp.where(wall, wall_idx - n_fluid, 0)
+    (xb, yb), (ub, vb) = boundary[0].T, boundary[1].T
     rx = take(x, own, flat)[:, None] - take(xb, jb, flat)
     ry = take(y, own, flat)[:, None] - take(yb, jb, flat)
     r2 = rx * rx + ry * ry

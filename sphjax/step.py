@@ -147,8 +147,8 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
             xsph.correction(pr, f, params, nf) if scene.xsph else None)
         if wall_rows is not None:
             with jax.named_scope("walls"):
-                pw = pairs_mod.build_wall(pos, vel, wall_idx, wall_rows, n_fluid=nf, h=h, key=key,
-                                          flat=flat_gathers, boundary=(wall_pos, wall_vel))
+                pw = pairs_mod.build_wall(pos, vel, (wall_pos, wall_vel), wall_idx, wall_rows,
+                                          n_fluid=nf, h=h, key=key, flat=flat_gathers)
                 wall_acc, wall_drho = pairs_mod.reduce_slots(*wall_terms(pw))
             acc = tuple(a.at[wall_rows].add(b, mode="drop") for a, b in zip(acc, wall_acc))
             if wall_drho is not None:

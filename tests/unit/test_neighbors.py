@@ -66,6 +66,13 @@ def _wall_lists_by_hand(nbrs, nf):
             if np.any((idx[i] >= nf) & (idx[i] < n))}
 
 
+def _wall_lists_listed(nbrs):
+    """{fluid row: its boundary neighbours} as the sub-list wall_rows / wall_idx holds them."""
+    rows, wall_idx, n = np.asarray(nbrs.wall_rows), np.asarray(nbrs.wall_idx), nbrs.idx.shape[0]
+    return {int(r): sorted(int(j) for j in wall_idx[k] if j < n)
+            for k, r in enumerate(rows) if r < n}
+
+
 def test_wall_rows_list_every_boundary_neighbour_and_overflow_is_never_silent():
     """The wall terms are summed over Neighbors.wall_rows / wall_idx only: after a rebuild
     they must hold every fluid row with a boundary neighbour and each of those neighbours
@@ -89,11 +96,8 @@ def test_wall_rows_list_every_boundary_neighbour_and_overflow_is_never_silent():
     moved[:nf, 1] -= 0.01  # every fluid particle moves down: more rows reach the floor
     for lst, at in ((nbrs, pos), (jax.jit(s.update)(jnp.asarray(moved), nbrs), moved)):
         want = _wall_lists_by_hand(lst, nf)
-        rows, wall_idx = np.asarray(lst.wall_rows), np.asarray(lst.wall_idx)
-        got = {int(r): sorted(int(j) for j in wall_idx[k] if j < len(at))
-               for k, r in enumerate(rows) if r < len(at)}
         assert not overflowed(lst) and len(want) > 20
-        assert got == want
+        assert _wall_lists_listed(lst) == want
     crowd = moved.copy()
     crowd[:nf, 1] = rng.uniform(-0.005, 0.02, size=nf)  # all the fluid on the floor
     assert overflowed(jax.jit(s.update)(jnp.asarray(crowd), nbrs))
@@ -130,11 +134,7 @@ def test_a_sublist_overflow_grows_the_sublists_and_keeps_k():
     again = jax.jit(s.update)(jnp.asarray(layer), grown)
     assert not overflowed(again)
     want = _wall_lists_by_hand(again, nf)
-    rows, wall_idx = np.asarray(again.wall_rows), np.asarray(again.wall_idx)
-    got = {int(r): sorted(int(j) for j in wall_idx[k] if j < len(layer))
-           for k, r in enumerate(rows) if r < len(layer)}
-    assert got == want and len(want) > nbrs.wall_idx.shape[0]
-
+    assert _wall_lists_listed(again) == want and len(want) > nbrs.wall_idx.shape[0]
 
 
 def test_sublist_headroom_sizes_the_rows_and_every_wall_neighbour_is_listed():
@@ -157,14 +157,12 @@ def test_sublist_headroom_sizes_the_rows_and_every_wall_neighbour_is_listed():
     rows = {}
     for headroom in (1.5, 1.0):
         nbrs = dataclasses.replace(s, sublist_headroom=headroom).allocate(r)
-        idx = np.asarray(nbrs.idx)
-        need = int(np.sum(np.any((idx[:nf] >= nf) & (idx[:nf] < len(r)), axis=1)))
+        want = _wall_lists_by_hand(nbrs, nf)
         rows[headroom] = nbrs.wall_idx.shape[0]
-        assert rows[headroom] == min(nf, 64 * math.ceil((headroom * need + 64) / 64))
-        assert _wall_lists_by_hand(nbrs, nf) == {
-            int(i): sorted(int(j) for j in np.asarray(nbrs.wall_idx)[k] if j < len(r))
-            for k, i in enumerate(np.asarray(nbrs.wall_rows)) if i < len(r)}
+        assert rows[headroom] == min(nf, 64 * math.ceil((headroom * len(want) + 64) / 64))
+        assert _wall_lists_listed(nbrs) == want
     assert rows[1.0] < rows[1.5]
+
 
 IMPORT_CHECK = """
 import sys
