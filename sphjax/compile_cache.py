@@ -80,8 +80,11 @@ def enable(path: str | os.PathLike | None = None) -> Path | None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_S)
     if (os.environ.get("TF_CPP_MIN_LOG_LEVEL", "1") == "1"
             and not any(importlib.util.find_spec(m) for m in GPU_PLUGINS)):
-        from jax._src.lib import utils  # what jax.config's jax_logging_level sets, C++ only
-        utils.absl_set_min_log_level(3)
+        try:  # what jax.config's jax_logging_level sets, C++ only (a private module of JAX's)
+            from jax._src.lib import utils
+            utils.absl_set_min_log_level(3)
+        except (ImportError, AttributeError):  # another JAX without it: its log stays as it is
+            pass
     return where
 
 

@@ -80,3 +80,25 @@ def test_an_outgrown_cache_loses_the_programs_written_longest_ago(tmp_path):
     assert prune(tmp_path, 1000) == 0 and len(list(tmp_path.iterdir())) == 10  # at the cap
     assert prune(tmp_path, 800) == 4    # over it: down to 3/4 of it (600), the oldest first
     assert sorted(p.name for p in tmp_path.iterdir()) == [f"program{i}-cache" for i in range(4, 10)]
+
+
+def test_the_cache_turns_on_with_a_jax_that_lacks_the_private_log_switch(tmp_path):
+    """enable() hushes XLA's C++ log through a private module of JAX's; a JAX without it (the
+    GPU machine's own may be another version) still gets the cache, and nothing is raised."""
+    code = textwrap.dedent("""
+        import sys
+        import jax._src.lib as lib
+        if hasattr(lib, "utils"):
+            delattr(lib, "utils")
+        sys.modules["jax._src.lib.utils"] = None     # its import now raises ImportError
+        import jax
+        from sphjax import compile_cache
+        print(compile_cache.enable(sys.argv[1]), jax.config.jax_compilation_cache_dir)
+    """)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("JAX_COMPILATION_CACHE_DIR", "SPHJAX_CACHE", "TF_CPP_MIN_LOG_LEVEL")}
+    res = subprocess.run([sys.executable, "-c", code, str(tmp_path)], env=env,
+                         capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    where, configured = res.stdout.split()
+    assert where == configured == str(tmp_path / machine_key())
