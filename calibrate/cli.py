@@ -261,7 +261,8 @@ def main(args) -> int:
                      for a, b in zip(fit.lo, fit.hi)]
     res["identifiability"] = report.identifiability(names, res["fitted"],
                                                     res["standard_errors"], res["correlation"],
-                                                    bounds=res["bounds"])
+                                                    bounds=res["bounds"],
+                                                    started_global=args.start == "global")
     out.mkdir(parents=True, exist_ok=True)  # only now: a refused or failed fit leaves none
     write_json(out / "calibration.json", res)
     plots.all(res, obs, out)
