@@ -1,5 +1,5 @@
 """`sphjax calibrate CASE --data FILE|DATASET [--params k1,k2] [--method lm|adam] [--iters N]
-[--jacobian auto|ad|fd] [--start case|global] [--refine DP|auto|none] [--horizon T[,T...]]
+[--jacobian auto|ad|fd] [--start auto|case|global] [--refine DP|auto|none] [--horizon T[,T...]]
 [--loss eq26|lsq] [--lr A]
 [--window T] [--landscape N] [--landscape-factor F] [--bounds KEY=LO:HI ...] [--set k=v ...]
 [--out DIR]`. The choices it makes where no flag is given: calibrate/defaults.py."""
@@ -25,9 +25,11 @@ def add_parser(sub):
     c.add_argument("--jacobian", default="auto", choices=("auto", "ad", "fd"),
                    help="LM Jacobian: exact (jacfwd), batched forward differences, or auto: the "
                    "exact one while it agrees with differences")
-    c.add_argument("--start", default="case", choices=("case", "global"),
+    c.add_argument("--start", default="auto", choices=("auto", "case", "global"),
                    help="start from the case's values, or from the best point of a batched "
-                   "coarse grid over the bounds (rough costs)")
+                   "coarse grid over the bounds (rough costs); auto (default): the grid for up "
+                   "to three parameters, unless a fitted parameter is given with --set "
+                   "(calibrate/defaults.py)")
     c.add_argument("--refine", default="auto", metavar="DP|auto|none",
                    help="fit at this coarse dp first, then at the case's dp from its optimum; "
                    "auto (default): at sqrt(2) dp when one run at dp is expensive "
@@ -206,13 +208,16 @@ def main(args) -> int:
         cfg = case.load(args.case, sets)
     law_bounds, bounds_note = defaults.bounds_for(cfg, names, bounds)
     bounds = {**law_bounds, **bounds}
+    start_mode, start_note = args.start, None
+    if start_mode == "auto":
+        start_mode, start_note = defaults.start_for(names, args.set)
     refine_note = None
     if refine == "auto":
         refine, refine_note = defaults.refine_for(cfg, t_last)
     check_refine(refine, cfg)
     levels = load_levels(args.case, cfg, sets, refine, horizons)
-    chosen = [f"precision {cfg['precision']}"] + [x for x in (cap_note, bounds_note, refine_note)
-                                                  if x]
+    chosen = [f"precision {cfg['precision']}"] + [
+        x for x in (cap_note, bounds_note, start_note, refine_note) if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
     said = []   # each level's warnings (the coarse stage's lattice too), each once
     for label, level_cfg, _ in levels:
@@ -234,7 +239,7 @@ def main(args) -> int:
             f"observations, {args.method}, jacobian {jacobian}{f' ({why})' if why else ''}, "
             f"{jax.local_device_count()} {jax.default_backend()} device(s)")
         grid_s = 0.0
-        if args.start == "global" and k == 0:
+        if start_mode == "global" and k == 0:
             start = fit.global_start(log=log)
             p_init, grid_s = start["best"], start["wall_s"]
         res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=jacobian,
@@ -262,7 +267,7 @@ def main(args) -> int:
     res["identifiability"] = report.identifiability(names, res["fitted"],
                                                     res["standard_errors"], res["correlation"],
                                                     bounds=res["bounds"],
-                                                    started_global=args.start == "global")
+                                                    started_global=start_mode == "global")
     out.mkdir(parents=True, exist_ok=True)  # only now: a refused or failed fit leaves none
     write_json(out / "calibration.json", res)
     plots.all(res, obs, out)

@@ -20,6 +20,13 @@ Each choice is printed at the start of the fit and kept in calibration.json (`de
   about a third of the cost) and the fine fit from its optimum. Measured on Birnbaum at dp
   0.006 (BENCHMARKS.md): the fine fit alone from the case's start ran into the yield-stress
   bound (4.0 % after 15 min); from the coarse optimum it ended at 1.95 % in 17.6 min in all.
+- the start (`--start auto`): the best point of the coarse grid over the bounds (Fit.global_start)
+  for up to GRID_MAX fitted parameters, unless the user gave a fitted parameter's start with
+  --set (then that start: a twin from a chosen point, a refit from a known optimum). Measured
+  on 2026-12-24 (BENCHMARKS.md, "Calibration in minutes"): Rondon dp 0.006 from the case's start
+  0.374, from the grid 0.314; the lab-case twin 0.974 % against 0.909 %; Birnbaum 1.56 % against
+  1.58 % (+54 s). Beyond GRID_MAX the grid's 2^k points cost more than they have been shown to
+  buy.
 """
 from __future__ import annotations
 
@@ -28,6 +35,7 @@ import math
 from sphjax import case, integrate
 
 CAP_OVER = 10.0
+GRID_MAX = 3        # fitted parameters up to which --start auto starts from the coarse grid
 REFINE_ABOVE = 1e7  # particle-steps of one run at the case's dp, above which --refine auto refines
 VISCOSITY = {"hbp": "sediment.K", "bingham": "sediment.mu_B", "bingham_cross": "sediment.mu_B",
              "cross": "sediment.mu_B", "newtonian": "sediment.mu_B"}
@@ -87,3 +95,16 @@ def refine_for(cfg, t_last):
     coarse = float(f"{cfg['dp'] * math.sqrt(2):.3g}")
     return coarse, (f"a coarse stage at dp {coarse:g} first (one run at dp {cfg['dp']:g} is "
                     f"{cost:.2g} particle-steps > {REFINE_ABOVE:.0e}; --refine none skips it)")
+
+
+def start_for(names, sets):
+    """("global" or "case", note) for --start auto; sets: the user's own --set entries."""
+    given = [n for n in names if _given(sets, n)]
+    if given:
+        return "case", (f"start at the values given with --set ({', '.join(given)}; "
+                        f"--start global for the coarse grid)")
+    if len(names) > GRID_MAX:
+        return "case", (f"start at the case's values (more than {GRID_MAX} parameters; "
+                        f"--start global for the coarse grid)")
+    return "global", ("start at the best point of a coarse grid over the bounds (--start case "
+                      "for the case's values)")

@@ -106,6 +106,10 @@ def test_auto_keeps_differences_after_a_coarse_check_chose_them(tmp_path, capsys
         argv += ["--set", s]
     assert main(argv) == 0
     res = json.loads((out / "calibration.json").read_text())
+    # the starts given with --set are where it starts: --start auto runs no grid then
+    assert "global_start" not in res
+    assert any(d.startswith("start at the values given with --set (sediment.mu_B, "
+                            "sediment.tau_B") for d in res["defaults"]), res["defaults"]
     assert len(calls) == 1   # the coarse stage's check only
     assert [s["jacobian"] for s in res["stages"]] == ["auto", "fd"] and res["jacobian"] == "auto"
     first = res["history"][0]["jacobian"]   # the fine stage's first iteration
@@ -116,3 +120,33 @@ def test_auto_keeps_differences_after_a_coarse_check_chose_them(tmp_path, capsys
     agreed = dict(history=[dict(jacobian=dict(used="ad", reason="agree", check=[]))])
     assert cli.next_jacobian("auto", None, agreed, "coarse") == ("auto", None)
     assert cli.next_jacobian("ad", None, res, "coarse") == ("ad", None)
+
+
+def test_start_auto_chooses_the_grid_unless_a_start_is_given():
+    from calibrate.defaults import GRID_MAX, start_for
+
+    two = ["sediment.mu_B", "sediment.tau_B"]
+    assert start_for(two, ["dp=0.02"])[0] == "global"
+    mode, note = start_for(two, ["dp=0.02", " sediment.tau_B = 90"])
+    assert mode == "case" and "(sediment.tau_B;" in note
+    many = [f"p{i}" for i in range(GRID_MAX + 1)]
+    mode, note = start_for(many, [])
+    assert mode == "case" and f"more than {GRID_MAX} parameters" in note
+    assert start_for(many[:GRID_MAX], [])[0] == "global"
+
+
+def test_the_plain_command_starts_from_the_grid(tmp_path):
+    """No start given for the fitted parameters: --start auto (the default) evaluates the coarse
+    grid and starts LM from its best point, and says so in its defaults."""
+    csv, out = twin_csv(tmp_path), tmp_path / "fit"
+    argv = ["calibrate", "lab_gate", "--data", str(csv), "--iters", "0", "--refine", "none",
+            "--out", str(out)]
+    for s in REFINED:
+        argv += ["--set", s]
+    assert main(argv) == 0
+    res = json.loads((out / "calibration.json").read_text())
+    g = res["global_start"]
+    assert len(g["points"]) == 16
+    np.testing.assert_allclose(res["initial"], g["best"], rtol=1e-6)
+    assert any(d.startswith("start at the best point of a coarse grid") for d in res["defaults"])
+    assert not any("--start global" in line for line in res["identifiability"])
