@@ -24,8 +24,8 @@ Each choice is printed at the start of the fit and kept in calibration.json (`de
   for up to GRID_MAX fitted parameters, unless the user gave a fitted parameter's start with
   --set (then that start: a twin from a chosen point, a refit from a known optimum). Measured
   on 2026-12-24 (BENCHMARKS.md, "Calibration in minutes"): Rondon dp 0.006 from the case's start
-  0.374, from the grid 0.314; the lab-case twin 0.974 % against 0.909 %; Birnbaum 1.56 % against
-  1.58 % (+54 s). Beyond GRID_MAX the grid's 2^k points cost more than they have been shown to
+  0.374, from the grid 0.304; the lab-case twin 0.974 % against 0.909 %; Birnbaum dp 0.0084
+  1.56 % against 1.58 % (+54 s), dp 0.006 1.87 % against 1.92 % (-104 s). Beyond GRID_MAX the grid's 2^k points cost more than they have been shown to
   buy.
 """
 from __future__ import annotations
