@@ -1,4 +1,8 @@
-"""Repulsive boundary particles (Monaghan & Kos 1999), PHYSICS.md eq. 16-18.
+"""The walls' terms: repulsive boundary particles (Monaghan & Kos 1999), PHYSICS.md eq. 16-18,
+and, beyond the paper, the boundary particles' pressure (Adami et al. 2012) and their share of
+the pressure gradient (eq. 6 / 7: `wall_support`), continuity (eq. 12 / 13: `wall_continuity`)
+and laminar viscosity (eq. 10, no-slip: `wall_friction`).
+
 
 A boundary particle b with unit normal n_b (pointing into the fluid) pushes a fluid particle i
 with the acceleration f = n_b P(x) R(y), where y = r_ib . n_b is the normal and
@@ -25,7 +29,8 @@ EPS_SUPPORT = 1e-6  # of the kernel's peak W(0), see wall_pressure
 
 def wall_pressure(position, p, rho, idx, *, n_fluid: int, h: float, gravity, rows=None,
                   flat=False):
-    """Pressure of each boundary particle b, Pa, (Nb,): Adami, Hu & Adams (2012), eq. 27,
+    """Pressure of each boundary particle b, Pa, (Nb,): Adami, Hu & Adams (2012), their equation 27
+    (PHYSICS.md "Beyond the paper: the walls' pressure, continuity and friction"),
     the kernel average of its fluid neighbours plus the hydrostatic correction (static walls),
       p_b = max(0, sum_f (p_f + rho_f g (y_f - y_b)) W_bf / (sum_f W_bf + 1e-6 W(0)))
     (0 with no fluid near).

@@ -136,8 +136,24 @@ def validate(raw: dict) -> dict:
 
 
 def set_keys(overrides) -> set[str]:
-    """The keys a list of --set key=value entries gives."""
-    return {str(item).split("=", 1)[0].strip() for item in overrides}
+    """The keys a list of --set key=value entries gives, with those inside an inline table
+    (`--set 'plot={times=[0.5]}'` gives plot and plot.times)."""
+    keys = set()
+    for item in overrides:
+        key, _, text = str(item).partition("=")
+        keys.add(key.strip())
+        try:
+            value = parse_value(text.strip())
+        except CaseError:
+            continue
+        stack = [(key.strip(), value)]
+        while stack:
+            prefix, v = stack.pop()
+            if isinstance(v, dict):
+                for k, sub in v.items():
+                    keys.add(f"{prefix}.{k}")
+                    stack.append((f"{prefix}.{k}", sub))
+    return keys
 
 
 def _validate_block(i, b):
@@ -179,8 +195,19 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
                     raise CaseError(f"--set {key}: {part!r} is not a table")
         if isinstance(node, list):
             raise CaseError(f"--set {key}: give a field of a block, e.g. blocks.0.width")
-        node[parts[-1]] = parse_value(text.strip())
+        _merge(node, parts[-1], parse_value(text.strip()))
     return raw
+
+
+def _merge(node: dict, key: str, value):
+    """node[key] = value, except that an inline table given for a table merges into it:
+    `--set 'sediment={K=20.0}'` sets sediment.K and keeps the case's other sediment keys (the
+    old code replaced the whole table, and the rest fell back to the defaults without a word)."""
+    if isinstance(value, dict) and isinstance(node.get(key), dict):
+        for k, v in value.items():
+            _merge(node[key], k, v)
+    else:
+        node[key] = value
 
 
 def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
@@ -203,6 +230,7 @@ def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
     except tomllib.TOMLDecodeError as e:
         raise CaseError(f"{source}: not valid TOML ({e})") from None
     cfg = validate(apply_overrides(raw, list(overrides)))
+    checks.new_run(cfg)
     checks.times(cfg, set_keys(overrides))
     cfg["_text"] = text
     cfg["_overrides"] = list(overrides)
@@ -224,7 +252,7 @@ def read_text(path: Path, what: str) -> str:
     """A user's text file (a case, observations), or a one-line CaseError: not UTF-8, or not
     readable."""
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8-sig")  # a byte-order mark (Excel's) is dropped
     except UnicodeDecodeError as e:
         raise CaseError(f"{path}: byte 0x{e.object[e.start]:02x} at offset {e.start} is not "
                         f"UTF-8: {what} must be UTF-8 text") from None
@@ -257,21 +285,22 @@ def params_of(cfg, dtype="float32") -> Params:
 
 
 def _walls(cfg):
-    """Two rows of boundary particles on a dp lattice outside the tank's faces (x = 0, x = L,
-    y = 0), at dp/2 and 3dp/2 beyond them: where the fluid lattice would continue.
+    """Two rows of boundary particles on the dp lattice outside the tank's faces (x = 0, y = 0
+    and x = L, rounded onto the lattice: nx dp, `checks.lattice`), at dp/2 and 3dp/2 beyond
+    them: where the fluid lattice would continue.
 
     The inner row is one spacing dp from the first fluid row, where the repulsion R(y) of eq. 18
     is zero, so fluid at rest is not kicked off the walls at t = 0, and the fluid's volume fills
     the tank exactly (a column of width a has its front at x = a). Both rows support the
-    pressure gradient (boundaries.mirror_pressure). Normals point into the tank; the corner
+    pressure gradient (boundaries.wall_support, with boundaries.wall_pressure). Normals point into the tank; the corner
     squares get the diagonal."""
     L, H, dp = cfg["tank.length"], cfg["tank.height"], cfg["dp"]
-    nx, ny = int(round(L / dp)), int(round(H / dp))
+    nx, ny = checks.lattice(0.0, L, dp)[1], checks.lattice(0.0, H, dp)[1]
     xs = dp * (np.arange(-2, nx + 2) + 0.5)
     ys = dp * (np.arange(-2, ny) + 0.5)
     gx, gy = np.meshgrid(xs, ys)
     gx, gy = gx.ravel(), gy.ravel()
-    left, right, below = gx < 0, gx > L, gy < 0
+    left, right, below = gx < 0, gx > nx * dp, gy < 0
     keep = left | right | below
     gx, gy, left, right, below = gx[keep], gy[keep], left[keep], right[keep], below[keep]
     normal = np.zeros((len(gx), 2))
@@ -283,23 +312,26 @@ def _walls(cfg):
 
 
 def _gate(cfg):
-    """Two columns of gate particles at gate.x + dp/2 and + 3dp/2, from gate.bottom + dp/2 up to
-    gate.height, normal -x (the fluid held behind it); the repulsion of a gate is two-sided."""
+    """Two columns of gate particles, the lattice's first two from gate.x on (at gate.x + dp/2
+    and + 3dp/2 when dp divides gate.x), from gate.bottom up to gate.height
+    (`checks.gate_cells`), normal -x (the fluid held behind it); the repulsion of a gate is
+    two-sided."""
     dp = cfg["dp"]
-    ys = np.arange(cfg["gate.bottom"] + 0.5 * dp, cfg["gate.height"] + 1e-9, dp)
-    xs = cfg["gate.x"] + dp * np.array([0.5, 1.5])
+    col, (row, rows) = checks.gate_cells(cfg)
+    ys = dp * (row + np.arange(rows) + 0.5)
+    xs = dp * (col + np.array([0.5, 1.5]))
     gx, gy = np.meshgrid(xs, ys)
     pos = np.stack([gx.ravel(), gy.ravel()], 1)
     return pos, np.tile([-1.0, 0.0], (len(pos), 1))
 
 
 def _block_grids(cfg):
-    """Particle centres of each block on its own dp lattice, (n_b, 2) each."""
+    """Particle centres of each block, the lattice cells in it (`checks.lattice`), (n_b, 2) each."""
     dp = cfg["dp"]
     grids = []
     for b in cfg["blocks"]:
-        nx, ny = int(round(b["width"] / dp)), int(round(b["height"] / dp))
-        gx, gy = np.meshgrid(b["x"] + dp * (np.arange(nx) + 0.5), b["y"] + dp * (np.arange(ny) + 0.5))
+        (i0, nx), (j0, ny) = checks.block_cells(b, dp)
+        gx, gy = np.meshgrid(dp * (i0 + np.arange(nx) + 0.5), dp * (j0 + np.arange(ny) + 0.5))
         grids.append(np.stack([gx.ravel(), gy.ravel()], 1))
     return grids
 
@@ -314,12 +346,16 @@ def _blocks(cfg):
 
 
 def _hydrostatic_pressure(cfg, pos):
-    """p(x, y) = g * integral over the blocks above (x, y) of rho0 dy'."""
-    p = np.zeros(len(pos))
+    """p(x, y) = g * integral over the blocks above (x, y) of rho0 dy', each block as built: its
+    lattice columns and rows (`checks.block_cells`; a column on the edge two blocks share is
+    the one block's that holds its cell, not both's)."""
+    dp, p = cfg["dp"], np.zeros(len(pos))
+    column = np.round(pos[:, 0] / dp - 0.5)  # each particle's lattice column
     for b in cfg["blocks"]:
-        inside = (pos[:, 0] >= b["x"]) & (pos[:, 0] <= b["x"] + b["width"])
-        top = b["y"] + b["height"]
-        depth = np.clip(top - np.maximum(pos[:, 1], b["y"]), 0.0, b["height"])
+        (i0, nx), (j0, ny) = checks.block_cells(b, dp)
+        inside = (column >= i0) & (column < i0 + nx)
+        bottom, top = j0 * dp, (j0 + ny) * dp
+        depth = np.clip(top - np.maximum(pos[:, 1], bottom), 0.0, top - bottom)
         p += np.where(inside, cfg["gravity"] * cfg[f"{b['phase']}.rho0"] * depth, 0.0)
     return p
 
@@ -352,7 +388,7 @@ def build(cfg):
     L, H = cfg["tank.length"], cfg["tank.height"]
     scene = Scene(
         n_fluid=nf, n_total=nf + nw, dp=dp, h=h, dt=cfg["output_interval"] / steps,
-        steps_per_frame=steps, n_frames=math.ceil(cfg["t_end"] / cfg["output_interval"] - 1e-9),
+        steps_per_frame=steps, n_frames=checks.frame_count(cfg),
         continuity=cfg["physics.continuity"], pressure=cfg["physics.pressure"],
         artificial_viscosity=cfg["physics.artificial_viscosity"],
         laminar_viscosity=cfg["physics.laminar_viscosity"] and (cfg["water.mu"] > 0 or cfg["has_sediment"]),

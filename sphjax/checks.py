@@ -1,8 +1,10 @@
 """The checks a validated case passes beyond its schema (case.SCHEMA: each key's type and
 range), each raising CaseError with one line: the blocks inside the tank and apart, a particle
-count that memory can hold, the gate beside the blocks, stations inside the tank, plot and
-profile times inside the run, the sediment's viscosity cap, a time step that an explicit run can
-take. And the warnings about a valid case (a low c0, block sides off the dp lattice).
+count that memory can hold and frames that a run file can, the gate beside the blocks, stations
+inside the tank, plot and profile times inside the run, the sediment's viscosity cap, a time
+step that an explicit run can take, and for a new run a name and a probe interval (`new_run`).
+The lattice every particle sits on (`lattice`). And the warnings about a valid case (a low c0,
+block sides off the dp lattice, a t_end between two frames).
 `case.validate` and `case.load` call them; `case.build` takes its step bound from `timestep`.
 """
 from __future__ import annotations
@@ -26,6 +28,22 @@ def rheology(cfg):
               f"{1000 * mu_b:g} Pa s", file=sys.stderr)
 
 
+NAME_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
+
+
+def new_run(cfg):
+    """The checks of a case about to run that a run read back from its run.h5 (`case.of_run`,
+    made before they existed) is not held to: a name that can name the default output folder,
+    a probe interval within the run."""
+    name = cfg["name"]
+    if not name or not set(name) <= NAME_CHARS or name.strip(".") == "":
+        raise CaseError(f"name = {name!r}: expected letters, digits, '_', '-' or '.' (it names "
+                        f"the output folder, runs/<name>)")
+    if cfg["probe_interval"] > cfg["t_end"]:
+        raise CaseError(f"probe_interval = {cfg['probe_interval']}: must not exceed t_end = "
+                        f"{cfg['t_end']}")
+
+
 def geometry(cfg):
     """Blocks inside the tank, at least 2 dp across, not overlapping; output within the run."""
     L, H, dp = cfg["tank.length"], cfg["tank.height"], cfg["dp"]
@@ -33,10 +51,10 @@ def geometry(cfg):
         if b["x"] + b["width"] > L + 1e-9 or b["y"] + b["height"] > H + 1e-9:
             raise CaseError(f"blocks.{i} = x {b['x']}..{b['x'] + b['width']} m, y {b['y']}.."
                             f"{b['y'] + b['height']} m: outside the tank (0..{L} m, 0..{H} m)")
-        for side in ("width", "height"):
-            if round(b[side] / dp) < 2:
+        for side, (_, n) in zip(("width", "height"), block_cells(b, dp)):
+            if n < 2:
                 raise CaseError(f"dp = {dp}: too coarse, blocks.{i}.{side} = {b[side]} m holds "
-                                f"{round(b[side] / dp)} particle(s) across; need dp <= {b[side] / 2}")
+                                f"{n} particle(s) across; need dp <= {b[side] / 2}")
         for j, other in enumerate(cfg["blocks"][:i]):
             if _overlap(_span(b), _span(other)):  # their lattices would put particles on each other
                 raise CaseError(f"blocks.{i} = {_shown(_span(b))}: overlaps blocks.{j} = "
@@ -61,14 +79,42 @@ def _shown(span) -> str:
     return f"x {x0:g}..{x1:g} m, y {y0:g}..{y1:g} m"
 
 
+def lattice(lo: float, hi: float, dp: float) -> tuple[int, int]:
+    """The cells of the tank's dp lattice (centres (i + 1/2) dp from x = 0, y = 0) whose centre
+    lies in [lo, hi): (the first i, their count). Every particle of a case sits on it: a block,
+    the gate and the walls each take the cells whose centres fall in them, so that neighbours
+    are dp apart wherever they meet, whatever dp. (Blocks were filled from their own corner
+    with round(side / dp) rows, and the gate placed at gate.x + dp/2: at the paper's dp 0.007
+    the lab case's water column ended 0.71 dp from the gate, at dp 0.006 its water rows sat
+    0.67 dp above the bed's, and at dp 0.02 the gate stood 1.5 dp from the water.)"""
+    first = math.ceil(lo / dp - 0.5 - 1e-6)
+    return first, max(math.ceil(hi / dp - 0.5 - 1e-6) - first, 0)
+
+
+def block_cells(b, dp) -> tuple[tuple[int, int], tuple[int, int]]:
+    """((first column, columns), (first row, rows)) of a block on the lattice."""
+    return (lattice(b["x"], b["x"] + b["width"], dp), lattice(b["y"], b["y"] + b["height"], dp))
+
+
+def gate_cells(cfg) -> tuple[int, tuple[int, int]]:
+    """(first column, (first row, rows)) of the gate: the two lattice columns from gate.x on,
+    the rows from gate.bottom to gate.height."""
+    dp = cfg["dp"]
+    return (lattice(cfg["gate.x"], cfg["gate.x"] + 2 * dp, dp)[0],
+            lattice(cfg["gate.bottom"], cfg["gate.height"], dp))
+
+
 def particle_count(cfg) -> int:
     """The particles `build` makes (fluid, walls, gate), counted from the blocks, the tank and
     dp without building them."""
     dp = cfg["dp"]
-    fluid = sum(round(b["width"] / dp) * round(b["height"] / dp) for b in cfg["blocks"])
-    nx, ny = round(cfg["tank.length"] / dp), round(cfg["tank.height"] / dp)
+    fluid = 0
+    for b in cfg["blocks"]:
+        (_, nx), (_, ny) = block_cells(b, dp)
+        fluid += nx * ny
+    nx, ny = lattice(0.0, cfg["tank.length"], dp)[1], lattice(0.0, cfg["tank.height"], dp)[1]
     walls = (nx + 4) * (ny + 2) - nx * ny  # `_walls`: two rows beyond the sides and the floor
-    gate = 2 * math.ceil((cfg["gate.height"] - cfg["gate.bottom"]) / dp) if cfg["gate"] else 0
+    gate = 2 * gate_cells(cfg)[1][1] if cfg["gate"] else 0
     return fluid + walls + gate
 
 
@@ -90,6 +136,19 @@ def size(cfg):
         raise CaseError(f"dp = {cfg['dp']:g}: the case would have {n:.3g} particles, over the "
                         f"{limit:.0e} that memory can hold in {cfg['precision']} (a float32 "
                         f"step takes ~2.4 kB per particle); use dp >= {1.05 * finest:.2g}")
+    frames = frame_count(cfg)
+    if frames > MAX_FRAMES:  # each frame a snapshot of every particle in run.h5
+        raise CaseError(f"output_interval = {cfg['output_interval']:g}: {frames:.3g} frames to "
+                        f"t_end = {cfg['t_end']:g} s, over {MAX_FRAMES:.0e}; use output_interval "
+                        f">= {cfg['t_end'] / MAX_FRAMES:.2g} s")
+
+
+MAX_FRAMES = 100_000
+
+
+def frame_count(cfg) -> int:
+    """The frames after t = 0 a run writes: to t_end, or the first frame past it."""
+    return math.ceil(cfg["t_end"] / cfg["output_interval"] - 1e-9)
 
 
 def gate(cfg):
@@ -149,14 +208,15 @@ def c0_warning(cfg) -> str | None:
 
 
 def lattice_warnings(cfg, tolerance: float = 0.005) -> list[str]:
-    """Blocks are filled with whole columns and rows of dp (a side of 7.14 dp gets 7): a side off
-    the dp lattice by more than `tolerance` (relative) is built shorter or longer than the case
-    says, which shifts results between resolutions. Warned about, not refused. (0.5 %: the
-    Birnbaum lock, 0.2 m, is built 0.2016 m long at the calibration's dp 0.0084, 0.8 % more
-    fluid, which moves the fitted front's eq. 26 by about as much as the fit's last steps.)"""
+    """Blocks are filled with the cells of the dp lattice whose centres lie in them (`lattice`:
+    a side of 7.14 dp from a lattice line gets 7): a side off the lattice by more than
+    `tolerance` (relative) is built shorter or longer than the case says, which shifts results
+    between resolutions. Warned about, not refused. (0.5 %: the Birnbaum lock, 0.2 m, is built
+    0.2016 m long at the calibration's dp 0.0084, 0.8 % more fluid, which moves the fitted
+    front's eq. 26 by about as much as the fit's last steps.)"""
     dp, out = cfg["dp"], []
     for i, b in enumerate(cfg["blocks"]):
-        n = [round(b[side] / dp) for side in ("width", "height")]
+        n = [cells for _, cells in block_cells(b, dp)]
         built = [k * dp for k in n]
         if any(abs(m - b[side]) > tolerance * b[side] for m, side in zip(built, ("width", "height"))):
             out.append(f"warning: blocks.{i} = {b['width']} x {b['height']} m is "
@@ -166,10 +226,20 @@ def lattice_warnings(cfg, tolerance: float = 0.005) -> list[str]:
     return out
 
 
+def end_warning(cfg) -> str | None:
+    """A t_end that is not a whole number of frames: the run goes on to the next frame."""
+    n = frame_count(cfg)
+    end = n * cfg["output_interval"]
+    if end > cfg["t_end"] * (1 + 1e-6):
+        return (f"warning: t_end = {cfg['t_end']} s is not a whole number of output_interval = "
+                f"{cfg['output_interval']} s: the run ends at its frame {n}, t = {end:.6g} s")
+    return None
+
+
 def warnings(cfg) -> list[str]:
-    """Every warning about a valid case: low c0, block sides off the dp lattice."""
-    c0 = c0_warning(cfg)
-    return ([c0] if c0 else []) + lattice_warnings(cfg)
+    """Every warning about a valid case: low c0, block sides off the dp lattice, a t_end between
+    two frames."""
+    return [w for w in (c0_warning(cfg), end_warning(cfg)) if w] + lattice_warnings(cfg)
 
 
 def _viscous_top(cfg):
@@ -192,6 +262,13 @@ def timestep(cfg) -> float:
                  alpha=cfg["alpha"], beta=cfg["beta"], cfl=cfg["cfl"])
     dt_max = integrate.step_bound(h, min_rho_over_mu=rho_over_mu, **bound)
     dt_acoustic = integrate.step_bound(h, min_rho_over_mu=math.inf, **bound)
+    if dt_acoustic < MIN_DT:  # no viscosity to blame (the old message named water.mu)
+        force = math.sqrt(h / bound["max_accel"]) < h / (cfg["c0"] * (1.0 + 0.6 * cfg["alpha"]))
+        keys = ("cfl", "gravity") if force else ("cfl", "c0", "alpha")
+        given = ", ".join(f"{k} = {cfg[k]:g}" for k in keys)
+        fix = "lower gravity" if force else "lower c0 or alpha"
+        raise CaseError(f"{given}: the step of eq. 19-21 is dt = {dt_acoustic:.2g} s, below the "
+                        f"{MIN_DT:g} s floor of an explicit run; raise cfl or dp, or {fix}")
     floor = max(MIN_DT, dt_acoustic / MAX_VISCOUS_SLOWDOWN)
     if dt_max < floor:
         cap = cfg[key] * dt_max / floor  # dt_max ~ 1 / mu

@@ -119,6 +119,39 @@ def test_a_value_of_the_wrong_type_names_what_is_allowed(override, message):
     assert refused("still_tank", [override]) == message
 
 
+@pytest.mark.parametrize("override, message", [
+    ("name=''", "name = '': expected letters, digits, '_', '-' or '.' (it names the output "
+                "folder, runs/<name>)"),
+    ("name='../x'", "name = '../x': expected letters, digits"),
+    ("probe_interval=10", "probe_interval = 10.0: must not exceed t_end = 0.3"),
+])
+def test_a_name_that_cannot_name_a_folder_and_a_probe_interval_past_the_end_are_refused(
+        override, message):
+    """The old code ran `--set name=` into runs/ itself, and a probe interval longer than the
+    run into a probes.csv of its t = 0 row alone (no probes.png)."""
+    assert refused("dam_break_lobovsky", ["dp=0.03", "t_end=0.3", override]).startswith(message)
+
+
+def test_a_t_end_between_two_frames_is_warned_about():
+    assert checks.warnings(case.load("still_tank", ["dp=0.05", "t_end=0.12"])) == [
+        "warning: t_end = 0.12 s is not a whole number of output_interval = 0.05 s: the run "
+        "ends at its frame 3, t = 0.15 s"]
+    assert checks.warnings(case.load("still_tank", ["dp=0.05", "t_end=0.15"])) == []
+
+
+def test_a_case_file_with_a_byte_order_mark_is_read(tmp_path):
+    """Excel's "CSV UTF-8" and some editors write one; the old code refused the file with a
+    header that printed the same as the expected one."""
+    from calibrate import observations
+
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + STILL.read_bytes())
+    assert case.load(str(bom), [])["name"] == "still_tank"
+    csv = tmp_path / "obs.csv"
+    csv.write_bytes(b"\xef\xbb\xbfquantity,t,x,value\nwater_front,0.1,,0.5\n")
+    assert observations.load(csv).quantity == ("water_front",)
+
+
 def test_sphjax_run_refuses_a_gate_through_the_water_without_a_folder(tmp_path, capsys):
     out = tmp_path / "o"
     argv = ["run", "lab_gate", "--quiet", "--out", str(out)]
@@ -135,3 +168,40 @@ def test_a_shortened_run_read_back_from_its_attributes_still_validates():
     text = (Path(__file__).parents[2] / "cases" / "lab_gate.toml").read_text()
     cfg = case.of_run(dict(case=text, overrides=" ".join(GATE)))
     assert cfg["t_end"] == 0.02
+
+
+def test_an_inline_table_set_merges_into_the_cases_table():
+    """`--set 'sediment={K=20.0}'` used to replace the whole table: the Birnbaum case then ran
+    Bingham-Cross at rho0 1650 (the defaults) instead of its own HBP at 1391, without a word."""
+    cfg = case.load("birnbaum", ["sediment={K=20.0}"])
+    own = case.load("birnbaum", [])
+    assert cfg["sediment.K"] == 20.0 != own["sediment.K"]
+    for key in ("sediment.law", "sediment.rho0", "sediment.tau_B", "sediment.n"):
+        assert cfg[key] == own[key], key
+
+
+@pytest.mark.parametrize("override, start", [
+    ("c0=1e6", "cfl = 0.25, c0 = 1e+06, alpha = 0.02: the step of eq. 19-21 is dt = "),
+    ("cfl=1e-12", "cfl = 1e-12, c0 = "),
+    ("gravity=1e12", "cfl = 0.25, gravity = 1e+12: the step of eq. 19-21 is dt = "),
+])
+def test_a_step_too_small_names_the_keys_that_set_it(override, start):
+    """The old message blamed water.mu, whose suggested cap did not help."""
+    message = refused("still_tank", [override])
+    assert message.startswith(start) and "below the 1e-07 s floor" in message, message
+    assert "water.mu" not in message
+
+
+def test_more_frames_than_a_run_file_should_hold_are_refused():
+    """The old code started 20,000,000 frames (run.h5 growing without bound)."""
+    assert refused("still_tank", ["output_interval=1e-7"]) == (
+        "output_interval = 1e-07: 2e+07 frames to t_end = 2 s, over 1e+05; use output_interval "
+        ">= 2e-05 s")
+
+
+def test_a_time_given_in_an_inline_table_is_held_to_the_run():
+    """set_keys saw `plot`, not plot.times, so a late time given this way passed as the case's
+    own once t_end was shortened."""
+    assert {"plot", "plot.times"} <= case.set_keys(["plot={times=[0.5]}"])
+    assert refused("still_tank", ["t_end=0.1", "plot={times=[0.5]}"]).startswith(
+        "plot.times = [0.5]: t = 0.5 s is after the run's end")
