@@ -4,26 +4,17 @@
 the calibration package built on it (calibrate/cli.py). This module sits above both, so the
 solver never imports the package that depends on it (sphjax -> calibrate would be a cycle).
 Bad input (argparse's errors, CaseError, FitError) ends with one line `error: ...` and exit
-code 2.
+code 2; a fit whose rollout went unstable (FitUnstable) with exit code 3, as a run.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 
 import calibrate.cli
 import sphjax.cli
 from sphjax import __version__, compile_cache
 from sphjax.case import CaseError
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse's errors as the rest of the command's: one line `error: ...` and exit code 2,
-    not its usage (2-10 lines that bury the message). The subcommands' parsers are made by
-    add_parser with this class too (argparse passes the parent's class on)."""
-
-    def error(self, message):
-        self.exit(2, f"error: {message}; see {self.prog} --help\n")
+from sphjax.cli import Parser  # argparse's errors in one line
 
 
 def parser() -> Parser:
@@ -54,12 +45,13 @@ def main(argv=None) -> int:
     except Exception as e:
         # imported only now: it imports jax_md, which starts JAX's backend, and
         # `sphjax ensemble --coordinator ...` must call jax.distributed.initialize before that
+        from calibrate.evaluate import FitUnstable
         from calibrate.fit import FitError
 
         if not isinstance(e, (CaseError, FitError)):
             raise
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return 3 if isinstance(e, FitUnstable) else 2  # 3: as a run that goes unstable
 
 
 if __name__ == "__main__":

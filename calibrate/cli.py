@@ -71,6 +71,9 @@ def parse_bounds(specs, names):
             raise CaseError(f"--bounds {spec!r}: expected KEY=LO:HI with 0 < LO < HI") from None
         if not math.isfinite(hi):  # the box is in log-space: an infinite side has no log
             raise CaseError(f"--bounds {spec!r}: HI = {hi}: expected a finite upper bound")
+        if key in given:  # (the later one silently won)
+            raise CaseError(f"--bounds {spec!r}: {key} is given twice (--bounds "
+                            f"{key}={given[key][0]:g}:{given[key][1]:g} before)")
         given[key] = [lo, hi]
     return given
 
@@ -97,11 +100,16 @@ def check_refine(refine, cfg):
                         f"expected a coarse dp > {cfg['dp']:g}, 'auto' or 'none'")
 
 
+def check_iters(iters):
+    """--iters (here and in `python -m calibrate.twin`): argparse reads any int."""
+    if iters < 0:
+        raise CaseError(f"--iters {iters}: expected a whole number >= 0 (0: evaluate the start "
+                        f"only)")
+
+
 def check_numbers(args):
     """The numeric flags argparse reads as any int or float (nan, inf, negative included)."""
-    if args.iters < 0:
-        raise CaseError(f"--iters {args.iters}: expected a whole number >= 0 (0: evaluate the "
-                        f"start only)")
+    check_iters(args.iters)
     if not 0 < args.lr < math.inf:
         raise CaseError(f"--lr {args.lr:g}: expected a finite step > 0 (Adam's, in log-space)")
     if args.window is not None and not 0 < args.window < math.inf:
@@ -146,16 +154,23 @@ def next_jacobian(jacobian, why, res, label):
     return "fd", f"auto: the {label} stage's check found {checked['reason']}"
 
 
-def load_observations(data, cfg):
-    """--data: a CSV file checked against the case (its run, tank and probes), or a data set."""
+def load_observations(data, cfg, loss="eq26"):
+    """--data: a CSV file checked against the case (its run, tank and probes, and for eq. 26
+    no zero value), or a data set."""
     from sphjax import probes
 
     from . import observations
 
+    phases = {b["phase"] for b in cfg["blocks"]}
     if Path(data).is_file():
         return observations.load(data, t_end=cfg["t_end"], probes=probes.columns(cfg["probes"]),
-                                 tank_length=cfg["tank.length"])
-    return observations.from_dataset(data, t_end=cfg["t_end"])
+                                 tank_length=cfg["tank.length"], relative=loss == "eq26",
+                                 phases=phases)
+    obs = observations.from_dataset(data, t_end=cfg["t_end"])
+    for q in sorted(set(obs.quantity)):
+        if (why := observations.missing_phase(q, phases)):
+            raise CaseError(f"--data {data}: its {q} observations cannot be fitted: {why}")
+    return obs
 
 
 def load_levels(case_source, cfg, sets, refine, horizons):
@@ -182,7 +197,7 @@ def main(args) -> int:
     cpu_devices()   # first, before anything starts JAX's backend: a device per core
     import jax
 
-    from sphjax import case, checks
+    from sphjax import case, checks, probes
 
     from . import defaults, observations, plots, report
     from .fit import Fit
@@ -197,7 +212,7 @@ def main(args) -> int:
     refine = parse_refine(args.refine)
     sets = list(args.set)
     cfg = case.load(args.case, sets)
-    obs = load_observations(args.data, cfg)
+    obs = load_observations(args.data, cfg, args.loss)
     t_last = float(obs.t.max())  # a fit's runs end at the last observation
     horizons = parse_horizon(args.horizon, t_last)
     Fit.check_in_case(cfg, names)   # before the defaults read the case's values
@@ -219,6 +234,12 @@ def main(args) -> int:
     chosen = [f"precision {cfg['precision']}"] + [
         x for x in (cap_note, bounds_note, start_note, refine_note) if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
+    if start_mode == "case":  # (the grid's points lie inside the bounds; a default box holds
+        for n in names:       # the case's value: only a --bounds can leave it out)
+            lo, hi = bounds.get(n, (cfg[n], cfg[n]))
+            if not lo <= cfg[n] <= hi:
+                log(f"note: {n}'s start {cfg[n]:g} lies outside its bounds {lo:g}..{hi:g}: the "
+                    f"fit starts from {min(max(cfg[n], lo), hi):g}")
     said = []   # each level's warnings (the coarse stage's lattice too), each once
     for label, level_cfg, _ in levels:
         for warning in checks.warnings(level_cfg):
@@ -270,7 +291,7 @@ def main(args) -> int:
                                                     started_global=start_mode == "global")
     out.mkdir(parents=True, exist_ok=True)  # only now: a refused or failed fit leaves none
     write_json(out / "calibration.json", res)
-    plots.all(res, obs, out)
+    plots.all(res, obs, out, observations.units(probes.column_units(cfg["probes"])))
     for line in res["identifiability"]:
         log(line)
     log(f"error {res['error']:.4g} after {len(res['history'])} iterations, "

@@ -20,6 +20,7 @@ from sphjax import case, neighbors
 from sphjax.case import CaseError
 from sphjax.ensemble import MEMBERS, PARAM_KEYS
 from sphjax.probes import make_probes
+from sphjax.rollout import describe_bad
 
 from . import jacobian as jac_mod
 from .model import ForwardModel
@@ -55,6 +56,11 @@ class FitError(RuntimeError):
     """A fit could not go on (overflow, instability): the message says what to change."""
 
 
+class FitUnstable(FitError):
+    """A fit's rollout went unstable: the message names the step, time and particle (exit 3,
+    as a run that stops)."""
+
+
 class Evaluations:
     """A fit's parameters, residuals and compiled evaluations (see the module's docstring)."""
 
@@ -64,6 +70,9 @@ class Evaluations:
         self.check_in_case(cfg, names)
         if loss not in ("eq26", "lsq"):
             raise CaseError(f"--loss {loss!r}: expected 'eq26' or 'lsq'")
+        if loss == "eq26" and np.any(obs.value == 0):
+            raise CaseError(f"--loss eq26 divides by the observed values, and "
+                            f"{int(np.sum(obs.value == 0))} of them are 0: use --loss lsq")
         self.cfg, self.obs, self.names, self.loss_kind = cfg, obs, list(names), loss
         self.scene, self.particles, self.params = case.build(cfg)
         self.fields = [PARAM_KEYS[n] for n in names]
@@ -85,7 +94,7 @@ class Evaluations:
                                   probe_sample=make_probes(cfg, self.particles))
         self.obs_v = jnp.asarray(obs.value, dtype)
         scale = np.abs(obs.value) if loss == "eq26" else np.ones(len(obs))
-        self.rw = jnp.asarray(obs.weight / np.where(scale > 0, scale, 1.0), dtype)
+        self.rw = jnp.asarray(obs.weight / scale, dtype)
         # the values and weights enter every program as an argument, not a constant: a fit to
         # other data at the same times reads its compiled programs back (sphjax.compile_cache)
         self.data = (np.asarray(self.obs_v), np.asarray(self.rw))
@@ -181,10 +190,22 @@ class Evaluations:
         """eq. 26 (for loss='eq26') or the RMS residual."""
         return float(jnp.sqrt(jnp.mean(r * r)))
 
-    @staticmethod
-    def _check(aux, what):
-        if bool(np.any(np.asarray(aux["unstable"]))):
-            raise FitError(f"the rollout went unstable during the {what}: narrow the bounds")
+    def _check(self, aux, what, z):
+        """FitUnstable if the evaluation at z ((k,), or a batch (B, k) with aux batched) went
+        unstable: its parameters, and the step, time and particle of the first bad step."""
+        unstable = np.asarray(aux["unstable"])
+        if not unstable.any():
+            return
+        m = int(np.argmax(unstable.ravel()))  # the first member that went unstable
+        pick = (lambda a: np.asarray(a)[m]) if unstable.ndim else np.asarray
+        bad = {k: pick(a) for k, a in aux["first_bad"].items()}
+        step_no = int(bad["frame"]) * self.scene.steps_per_frame + int(bad["step"]) + 1
+        where = describe_bad(self.scene, self.particles, int(bad["particle"]), step_no,
+                             step_no * self.scene.dt, bad["at"])
+        p = np.exp(np.asarray(z, float).reshape(-1, len(self.names))[m])
+        at = ", ".join(f"{n} = {v:.4g}" for n, v in zip(self.names, p))
+        raise FitUnstable(f"the rollout at {at} went unstable during the {what}: {where}; if "
+                          f"the fit stepped there, narrow its --bounds")
 
     # evaluations: each grows the neighbour list and redoes itself on an overflow ------------
     def _compile(self):
@@ -294,7 +315,7 @@ class Evaluations:
         t0 = time.perf_counter()
         zs = jac_mod.stencil(np.asarray(z, float), step, central)
         rb, (pb, aux) = self._res_batch(zs)
-        self._check(aux, "finite-difference Jacobian")
+        self._check(aux, "finite-difference Jacobian", zs)
         r, J = jac_mod.from_stencil(rb, step, central)
         (log or self.log)(f"  finite-difference Jacobian: {len(zs)} runs in one batch, "
                           f"{time.perf_counter() - t0:.0f} s")

@@ -152,7 +152,7 @@ class Fit(Evaluations):
                 n_fd += mode == "fd"
                 rec = dict(used=mode, reason=(why or f"--jacobian {jacobian}")
                            if jacobian != "auto" else "kept from the last check")
-            self._check(out[1][1], "fit")
+            self._check(out[1][1], "fit", z)
             self._check_jacobian(J, mode)
             return J, out, rec
 
@@ -212,7 +212,7 @@ class Fit(Evaluations):
                     J, updated = None, 0
             else:
                 (cost, (pred, aux)), grad = self._vg(z)
-                self._check(aux, "fit")
+                self._check(aux, "fit", z)
                 n_grad += 1
                 r = self.rw * (pred - self.obs_v)
                 z_new, state = update(grad, state, z)
@@ -281,7 +281,7 @@ class Fit(Evaluations):
             n_grad += 1
         # the reported figure from one single (unbatched) run at the fitted point
         r, (pred, aux) = self._res(z)
-        self._check(aux, "final evaluation")
+        self._check(aux, "final evaluation", z)
         n_fwd += 1
         log(f"stopped: {stop}")
         unc = self.uncertainty(z, r, J)

@@ -39,7 +39,9 @@ def interpolation(t_obs, frame_times):
 
 
 class ForwardModel:
-    """forward(params) -> (predictions (n_obs,), aux dict(overflow, unstable))."""
+    """forward(params) -> (predictions (n_obs,), aux dict(overflow, unstable, first_bad: the
+    frame, its step, the particle and its (x, y, |v|, rho) of the first bad step, for the
+    message))."""
 
     def __init__(self, scene, particles, obs, *, capacity_multiplier: float = 1.0,
                  window: float | None = None, probe_specs=(), probe_sample=None):
@@ -143,13 +145,19 @@ class ForwardModel:
                 st = jax.tree.map(lambda a: jnp.where(cut, jax.lax.stop_gradient(a), a), st)
             (st, nb, rep), _ = rollout.scan_steps(step, st, params, nb,
                                                   self.scene.steps_per_frame, checkpoint=True)
-            return (st, nb), (self.observables(st, params), rep["first_bad_step"] >= 0)
+            return (st, nb), (self.observables(st, params),
+                              (rep["first_bad_step"], rep["first_bad"], rep["bad_at"]))
 
         # Verlet: the rates at t = 0 (nbrs0 is always allocated at state0: `allocate`)
         state0 = step.prime(self.state0, params, nbrs0, fresh=True)
-        (st, nb), (series, bad) = jax.lax.scan(frame, (state0, nbrs0),
-                                               jnp.arange(self.n_frames))
+        (st, nb), (series, (bad_step, bad_particle, bad_at)) = jax.lax.scan(
+            frame, (state0, nbrs0), jnp.arange(self.n_frames))
         series = jnp.concatenate([self.observables(self.state0, params)[None], series])  # (F+1, C)
         col = jnp.asarray(self.column)
         pred = (1 - self.a1) * series[self.k0, col] + self.a1 * series[self.k0 + 1, col]
-        return pred, dict(overflow=nb.did_buffer_overflow, unstable=jnp.any(bad))
+        bad = bad_step >= 0
+        k = jnp.argmax(bad)  # the first frame with a bad step: where, for the message
+        first_bad = dict(frame=k, step=bad_step[k], particle=bad_particle[k],
+                         at=jax.lax.stop_gradient(bad_at[k]))
+        return pred, dict(overflow=nb.did_buffer_overflow, unstable=jnp.any(bad),
+                          first_bad=first_bad)

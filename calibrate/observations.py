@@ -29,6 +29,7 @@ from sphjax.case import CaseError, read_text
 QUANTITIES = ("sediment_height", "free_surface", "water_front", "sediment_front")
 PROBE = "probe:"  # + a column of sphjax.probes.columns(cfg["probes"])
 NEEDS_X = ("sediment_height", "free_surface")
+NEEDS_PHASE = {"sediment_height": "sediment", "sediment_front": "sediment", "water_front": "water"}
 MIN_HEIGHT = 2e-3  # m: profile points thinner than this are left out of the shipped data sets
 
 
@@ -42,6 +43,13 @@ class Observations:
 
     def __len__(self):
         return len(self.t)
+
+
+def units(probe_units: dict | None = None) -> dict[str, str]:
+    """{quantity: unit}: m for the heights and fronts (QUANTITIES), and each probe:<column> in
+    its probe's unit, `probe_units` = sphjax.probes.column_units(cfg["probes"])."""
+    return {**dict.fromkeys(QUANTITIES, "m"),
+            **{PROBE + c: u for c, u in (probe_units or {}).items()}}
 
 
 def until(obs: Observations, t: float) -> Observations:
@@ -62,10 +70,13 @@ def _num(text, row, col, path):  # row: the file's line number
 
 
 def load(path, *, t_end: float | None = None, probes=None,
-         tank_length: float | None = None) -> Observations:
+         tank_length: float | None = None, relative: bool = False,
+         phases=None) -> Observations:
     """Read and validate an observation CSV (one-line CaseError on any bad row).
     probes: the case's probe columns (sphjax.probes.columns) that `probe:<column>` may name;
-    tank_length: the case's, m, which every station x must lie within."""
+    tank_length: the case's, m, which every station x must lie within; relative: the fit's loss
+    is eq. 26, which divides by each value, so a value of 0 is an error; phases: the case's
+    block phases ('water', 'sediment'), which the quantities must have (`missing_phase`)."""
     p = Path(path)
     if not p.is_file():
         raise CaseError(f"observation file {str(path)!r} not found")
@@ -93,6 +104,8 @@ def load(path, *, t_end: float | None = None, probes=None,
         elif r[0] not in QUANTITIES:
             raise CaseError(f"{path}: line {i}, quantity = {r[0]!r}: expected one of "
                             f"{', '.join(QUANTITIES)}, probe:<name>")
+        elif (why := missing_phase(r[0], phases)):
+            raise CaseError(f"{path}: line {i}, quantity = {r[0]!r}: {why}")
         tt = _num(r[1], i, "t", path)
         if tt < 0 or (t_end is not None and tt > t_end + 1e-9):
             raise CaseError(f"{path}: line {i}, t = {tt}: outside the simulated {span} "
@@ -110,11 +123,23 @@ def load(path, *, t_end: float | None = None, probes=None,
         if ww <= 0:
             raise CaseError(f"{path}: line {i}, weight = {ww}: expected a positive number")
         vv = _num(r[3], i, "value", path)
+        if relative and vv == 0:
+            raise CaseError(f"{path}: line {i}, value = 0: eq. 26 (--loss eq26, the default) "
+                            f"divides by the observed value; fit with --loss lsq, or leave it out")
         _check_repeat(seen, (r[0], tt, None if np.isnan(xx) else xx), i, vv, path)
         q.append(r[0]); t.append(tt); x.append(xx); v.append(vv); w.append(ww)
     if not q:
         raise CaseError(f"{path}: no observations")
     return Observations(tuple(q), np.array(t), np.array(x), np.array(v), np.array(w))
+
+
+def missing_phase(quantity, phases):
+    """Why the case cannot predict `quantity` (its phase has no block), or None. phases: the
+    case's block phases, or None (not checked). The model's prediction would be 0 throughout."""
+    need = NEEDS_PHASE.get(quantity)
+    if phases is None or need is None or need in phases:
+        return None
+    return f"the case has no {need} block (its blocks: {', '.join(sorted(phases))})"
 
 
 def _check_repeat(seen, key, i, value, path):

@@ -9,12 +9,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import observations  # noqa: E402
 
-def all(res, obs, out):
+
+def all(res, obs, out, units=None):
+    """loss_history.png, fit_vs_observed.png (units: `fit_vs_observed`'s) and, with a
+    landscape, landscape.png in `out`."""
     out = Path(out)
     h = res["history"]
     fig, ax = plt.subplots(figsize=(5.5, 3.8), constrained_layout=True)
-    ax.semilogy([r["iter"] for r in h], [r["error"] for r in h], "o-", label="error")
+    ax.semilogy([r["iter"] for r in h], [r["error"] for r in h], "o-", label=loss_name(res))
     ax.semilogy([r["iter"] for r in h], [r["grad_norm"] for r in h], "s--", label="|grad|")
     ax.set(xlabel="iteration", title=f"{res['method']} fit of {', '.join(res['names'])}")
     ax.legend()
@@ -22,10 +26,17 @@ def all(res, obs, out):
     fig.savefig(out / "loss_history.png", dpi=120)
     plt.close(fig)
 
-    fit_vs_observed(res, obs, out / "fit_vs_observed.png")
+    fig = fit_vs_observed(res, obs, units)
+    fig.savefig(out / "fit_vs_observed.png", dpi=120)
+    plt.close(fig)
 
     if "landscape" in res:
         landscape(res, out / "landscape.png")
+
+
+def loss_name(res) -> str:
+    """What res["error"] is: eq. 26's error, or the RMS residual of --loss lsq."""
+    return "RMS residual" if res.get("loss") == "lsq" else "eq. 26 error"
 
 
 def landscape(res, path):
@@ -34,7 +45,7 @@ def landscape(res, path):
     L = res["landscape"]
     g0, g1 = np.asarray(L["values_0"]), np.asarray(L["values_1"])
     err = np.array(L["error"], float)   # NaN (or null, read back from JSON): a failed member
-    what = "RMS residual" if res.get("loss") == "lsq" else "eq. 26 error"
+    what = loss_name(res)
     fig, ax = plt.subplots(figsize=(5.5, 4.5), constrained_layout=True)
     if np.any(np.isfinite(err)):
         cs = ax.contourf(g0, g1, np.log10(np.maximum(err, 1e-300)).T, 20)
@@ -68,8 +79,11 @@ def _groups(obs, m):
     return "t", [(f"x = {x:g} m", m & (obs.x == x)) for x in xs]
 
 
-def fit_vs_observed(res, obs, path):
-    """One panel per observed quantity: data (dots), the fit (lines), the start (dotted)."""
+def fit_vs_observed(res, obs, units=None):
+    """The figure: one panel per observed quantity, data (dots), the fit (lines), the start
+    (dotted), its axis in units[quantity] ({quantity: unit}, observations.units: without it m
+    for the heights and fronts, a probe's quantity without a unit)."""
+    units = observations.units() if units is None else units
     pred = np.asarray(res["predictions"])
     pred0 = np.asarray(res.get("initial_predictions", pred))
     qs = sorted(set(obs.quantity))
@@ -85,9 +99,9 @@ def fit_vs_observed(res, obs, path):
             ax.plot(coord[k][o], obs.value[k][o], "o", ms=3, c=c, alpha=0.4, label=f"observed {label}")
             ax.plot(coord[k][o], pred[k][o], "-", c=c, lw=1.8, zorder=3, label=f"fitted {label}")
             ax.plot(coord[k][o], pred0[k][o], ":", c=c, lw=1)
-        ax.set(xlabel="t (s)" if along == "t" else "x (m)", ylabel=f"{q} (m)", title=q)
+        unit = f" ({units[q]})" if q in units else ""
+        ax.set(xlabel="t (s)" if along == "t" else "x (m)", ylabel=q + unit, title=q)
         ax.legend(fontsize=7, title="dotted: start", title_fontsize=7)
         ax.grid(alpha=0.3)
-    fig.suptitle(f"fitted vs observed: eq. 26 error {res['error']:.3g}")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    fig.suptitle(f"fitted vs observed: {loss_name(res)} {res['error']:.3g}")
+    return fig

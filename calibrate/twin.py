@@ -8,19 +8,27 @@ Synthetic sediment-height curves at x = 0.05 and 0.14 m of the lab case (every 0
 --write saves the observations as a CSV for `sphjax calibrate lab_gate --data OBS.csv` instead,
 made as a measurement would differ from the model's observable: the column integral over a
 bump --obs-width times the model's width (2h), times (1 + noise N(0, 1)) at a fixed seed.
+Bad flags end in one line `error: ...` and exit code 2, all checked before any simulation.
 """
 from __future__ import annotations
 
-import argparse
 import json
+import math
+import os
+import sys
+from pathlib import Path
 
 import jax
 import numpy as np
 
 from sphjax import case, compile_cache
+from sphjax.case import CaseError
+from sphjax.cli import Parser
 
 from . import observations
-from .fit import Fit
+from .cli import check_iters
+from .evaluate import FitUnstable
+from .fit import Fit, FitError
 from .observations import Observations
 
 # Both terms of the Bingham-Cross law matter at the scour's shear rates (10-100 1/s) for this
@@ -31,9 +39,10 @@ from .observations import Observations
 TRUTH = {"sediment.mu_B": 1.0, "sediment.tau_B": 20.0}
 BOUNDS = [[0.1, 10.0], [2.0, 200.0]]
 CAP = 100.0  # mu_max, Pa s
+EVERY = 0.02  # s between two synthetic observations, the first at EVERY
 
 
-def synthetic(cfg, stations=(0.05, 0.14), every=0.02, truth=TRUTH, noise=0.0, seed=0,
+def synthetic(cfg, stations=(0.05, 0.14), every=EVERY, truth=TRUTH, noise=0.0, seed=0,
               width=1.0):
     t = np.arange(every, cfg["t_end"] + 1e-9, every)
     tt, xx = np.meshgrid(t, stations, indexing="ij")
@@ -47,34 +56,116 @@ def synthetic(cfg, stations=(0.05, 0.14), every=0.02, truth=TRUTH, noise=0.0, se
     return Observations(obs.quantity, obs.t, obs.x, pred, obs.weight)
 
 
-def main():
-    ap = argparse.ArgumentParser()
+def parser() -> Parser:
+    ap = Parser(prog="python -m calibrate.twin", description=__doc__.splitlines()[0])
     ap.add_argument("--dp", type=float, default=0.02)
     ap.add_argument("--t-end", type=float, default=0.3)
     ap.add_argument("--noise", type=float, default=0.0)
-    ap.add_argument("--method", default="lm")
+    ap.add_argument("--method", default="lm", choices=("lm", "adam"))
     ap.add_argument("--iters", type=int, default=20)
     ap.add_argument("--x64", action="store_true")
     ap.add_argument("--write", default=None, help="save the observations as this CSV, no fit")
-    ap.add_argument("--truth", default=None, help="mu_B,tau_B (default: TRUTH)")
-    ap.add_argument("--obs-width", type=float, default=1.0)
-    a = ap.parse_args()
-    compile_cache.enable()
-    if a.x64:
-        jax.config.update("jax_enable_x64", True)
+    ap.add_argument("--truth", default=None, help="MU_B,TAU_B (default: TRUTH); with --write")
+    ap.add_argument("--obs-width", type=float, default=None,
+                    help="the observable's width / the model's (default 1); with --write")
+    return ap
+
+
+def parse_truth(text):
+    """--truth MU_B,TAU_B -> {name: value}, TRUTH without it."""
+    if text is None:
+        return dict(TRUTH)
+    try:
+        values = [float(v) for v in text.split(",")]
+        if len(values) != len(TRUTH) or not all(0 < v < math.inf for v in values):
+            raise ValueError
+    except ValueError:
+        raise CaseError(f"--truth {text!r}: expected MU_B,TAU_B: two finite numbers > 0 "
+                        f"(Pa s, Pa), e.g. --truth 1,20") from None
+    return dict(zip(TRUTH, values))
+
+
+def check_write(text):
+    """--write: a file that can be made, in a folder that is there or can be made (`write`
+    makes it), refused before the simulation."""
+    if text is None:
+        return None
+    path = Path(text)
+    if not text.strip() or path.is_dir():
+        raise CaseError(f"--write {text!r}: {'a directory; ' if text.strip() else ''}expected "
+                        f"a file name (a CSV)")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:  # the first that is there
+        folder = folder.parent
+    if not folder.is_dir():
+        raise CaseError(f"--write {text!r}: {str(folder)!r} is not a folder; expected a file "
+                        f"in one")
+    if not os.access(folder, os.W_OK | os.X_OK) or path.exists() and not os.access(path, os.W_OK):
+        raise CaseError(f"--write {text!r}: not writable")
+    return path
+
+
+def check_flags(a):
+    """Every flag, before any simulation: -> (the case's config, the truth to write)."""
+    check_write(a.write)
+    check_iters(a.iters)
+    if not 0 <= a.noise < math.inf:
+        raise CaseError(f"--noise {a.noise:g}: expected a finite relative noise >= 0 (the "
+                        f"observations are scaled by 1 + noise N(0, 1))")
+    if not a.write and (a.truth is not None or a.obs_width is not None):
+        given = f"--truth {a.truth!r}" if a.truth is not None else f"--obs-width {a.obs_width:g}"
+        raise CaseError(f"{given}: shapes the written observations; give it with --write (the "
+                        f"fits use TRUTH and the model's width)")
+    if a.obs_width is not None and not 0 < a.obs_width < math.inf:
+        raise CaseError(f"--obs-width {a.obs_width:g}: expected a finite factor > 0 (the "
+                        f"observable's width / the model's)")
+    truth = parse_truth(a.truth)
+    if not 0 < a.dp < math.inf:
+        raise CaseError(f"--dp {a.dp:g}: expected a finite particle spacing > 0, m")
+    if not EVERY <= a.t_end < math.inf:
+        raise CaseError(f"--t-end {a.t_end:g}: expected a finite time >= {EVERY:g} s (the "
+                        f"first synthetic observation; they are every {EVERY:g} s)")
+    try:
+        return case.load("lab_gate", overrides(a)), truth
+    except CaseError as e:
+        raise CaseError(f"--dp {a.dp:g} --t-end {a.t_end:g}: the lab_gate case refuses them: "
+                        f"{e}") from None
+
+
+def overrides(a):
     over = [f"dp={a.dp}", f"t_end={a.t_end}", f"sediment.mu_max={CAP}"]
-    if a.x64:
-        over.append('precision="float64"')
-    cfg = case.load("lab_gate", over)
-    if a.write:
-        mu, tau = (float(v) for v in a.truth.split(",")) if a.truth else TRUTH.values()
-        obs = synthetic(cfg, truth={"sediment.mu_B": mu, "sediment.tau_B": tau}, noise=a.noise,
-                        width=a.obs_width)
-        observations.save(obs, a.write, comment=(
-            f"twin of lab_gate: {' '.join(over)}, truth mu_B {mu:g}, tau_B {tau:g}, observable "
-            f"width x{a.obs_width:g}, noise {a.noise:g} (seed 0)"))
-        print(f"{len(obs)} observations -> {a.write}")
-        return
+    return (over + ['precision="float64"']) if a.x64 else over
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
+    try:
+        cfg, truth = check_flags(a)
+        compile_cache.enable()
+        if a.x64:
+            jax.config.update("jax_enable_x64", True)
+        if a.write:
+            write(a, cfg, truth)
+        else:
+            fits(a, cfg)
+    except (CaseError, FitError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3 if isinstance(e, FitUnstable) else 2  # 3: as `sphjax calibrate`
+    return 0
+
+
+def write(a, cfg, truth):
+    width = 1.0 if a.obs_width is None else a.obs_width
+    obs = synthetic(cfg, truth=truth, noise=a.noise, width=width)
+    mu, tau = truth.values()
+    Path(a.write).parent.mkdir(parents=True, exist_ok=True)
+    observations.save(obs, a.write, comment=(
+        f"twin of lab_gate: {' '.join(overrides(a))}, truth mu_B {mu:g}, tau_B {tau:g}, "
+        f"observable width x{width:g}, noise {a.noise:g} (seed 0)"))
+    print(f"{len(obs)} observations -> {a.write}")
+
+
+def fits(a, cfg):
     obs = synthetic(cfg, noise=a.noise)
     truth = np.array(list(TRUTH.values()))
     for start in (3.0, 1.0 / 3.0):
@@ -91,4 +182,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -2,6 +2,7 @@
 `sphjax plot DIR`. The `sphjax` command itself (and `calibrate`) is sphjax_cli.py."""
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -9,7 +10,17 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .case import CaseError
+from .case import SCHEMA, CaseError
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse's errors as the rest of the command's: one line `error: ...` and exit code 2,
+    not its usage (2-10 lines that bury the message). The subcommands' parsers are made by
+    add_parser with this class too (argparse passes the parent's class on); `python -m
+    calibrate.twin` parses with it as well."""
+
+    def error(self, message):
+        self.exit(2, f"error: {message}; see {self.prog} --help\n")
 
 
 def _run(args) -> int:
@@ -19,9 +30,34 @@ def _run(args) -> int:
     out = check_out(args.out, f"runs/{cfg['name']}")
     for warning in checks.warnings(cfg):
         print(warning, file=sys.stderr)
-    out.mkdir(parents=True, exist_ok=True)
+    fresh_out(out, RUN_FILES)
     run_case(cfg, out, progress=not args.quiet)
     return 0
+
+
+# the files a run / an ensemble writes (its own names: globs only over the time in a name),
+# which a later one into the folder clears; the first is the sign of an earlier one there
+RUN_FILES = ("run.h5", "run.xdmf", "summary.json", "probes.csv", "probes.png",
+             "snapshot_t[0-9]*.png", "vectors_t[0-9]*.png", "sediment_stations.png",
+             "sediment_profiles.png", "kinetic_energy.png", "martin_moyce.png",
+             "profiles_vs_rondon_loose.png", *(f"front_vs_{d}.png" for d in SCHEMA["plot.data"][2] if d))
+ENSEMBLE_FILES = ("ensemble.h5", "ensemble.json", "ensemble_members.png",
+                  "ensemble_stations.png", "ensemble_summary.png")
+
+
+def fresh_out(out: Path, names) -> None:
+    """Make `out`; if it holds an earlier output of the command (its `names[0]`, run.h5 or
+    ensemble.h5), first remove that output's files (`names`): a shorter run's folder showed the
+    earlier run's other pictures beside its own. A folder without one (a user's own, given as
+    --out) is left as it is; no other file is touched. Called once the input is validated: a
+    refusal makes or changes nothing."""
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / names[0]).is_file():
+        return
+    for pattern in names:
+        for path in out.glob(pattern):
+            if path.is_file() or path.is_symlink():
+                path.unlink()
 
 
 def check_out(text, default: str | None = None) -> Path | None:
@@ -231,7 +267,7 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
         print(f"{len(cfgs)} members of {cfgs[0]['name']} ({', '.join(keys)}), {scene.n_fluid} "
               f"fluid particles each, {jax.device_count()} device(s) in "
               f"{jax.process_count()} process(es)", file=sys.stderr)
-        out.mkdir(parents=True, exist_ok=True)
+        fresh_out(out, ENSEMBLE_FILES)
         writer = io.EnsembleWriter(out / "ensemble.h5", scene, particles, cfgs[0], keys, grid,
                                    [c["c0"] for c in cfgs], __version__)
     try:  # on_frame on every process: the frame is gathered from all of them
@@ -272,9 +308,11 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
 
 
 def _ensemble_pictures(cfg, out: Path) -> dict:
-    """With observe.stations: ensemble_stations.png and ensemble_summary.png; their figures."""
+    """ensemble_members.png, and with observe.stations ensemble_stations.png and
+    ensemble_summary.png; the figures of the latter."""
     from . import plot
 
+    plot.ensemble_members(out / "ensemble.h5", out)
     stations = cfg["observe.stations"]
     if not stations:
         return {}

@@ -150,3 +150,21 @@ def test_the_plain_command_starts_from_the_grid(tmp_path):
     np.testing.assert_allclose(res["initial"], g["best"], rtol=1e-6)
     assert any(d.startswith("start at the best point of a coarse grid") for d in res["defaults"])
     assert not any("--start global" in line for line in res["identifiability"])
+
+
+def test_a_fit_that_goes_unstable_names_the_point_step_time_and_particle(tmp_path, capsys):
+    """As a run that stops: one line naming where, exit code 3 (the old message, "the rollout
+    went unstable during the ...: narrow the bounds", named none of it, with exit code 2, and
+    its advice could not help a fit of --iters 0)."""
+    csv = tmp_path / "obs.csv"
+    csv.write_text("quantity,t,x,value\nsediment_front,0.1,,0.21\nsediment_front,0.2,,0.22\n")
+    argv = ["calibrate", "birnbaum", "--set", "dp=0.04", "--set", "t_end=0.3", "--set",
+            "output_interval=0.05", "--set", "cfl=5", "--refine", "none", "--iters", "1",
+            "--jacobian", "fd", "--start", "case", "--params", "sediment.K", "--data", str(csv),
+            "--out", str(tmp_path / "fit")]
+    assert main(argv) == 3
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert line.startswith("error: the rollout at sediment.K = 10 went unstable during the "
+                           "finite-difference Jacobian: unstable at step "), line
+    assert " s): particle " in line and "if the fit stepped there, narrow its --bounds" in line
+    assert not (tmp_path / "fit" / "calibration.json").exists()

@@ -51,6 +51,9 @@ def refused(argv, capsys, tmp_path):
     (["--refine", "1"], "error: --refine 1: the coarse stage is refused: dp = 1.0: too coarse"),
     (["--refine", "inf"], "error: --refine 'inf': expected a coarse particle spacing dp > 0"),
     (["--refine", "0.002"], "error: --refine 0.002: not coarser than the case's dp = 0.04"),
+    (["--bounds", "sediment.K=1:2", "--bounds", "sediment.K=3:4"],
+     "error: --bounds 'sediment.K=3:4': sediment.K is given twice (--bounds sediment.K=1:2 "
+     "before)"),
 ])
 def test_bad_flags_are_refused_before_any_fit_or_folder(extra, message, capsys, tmp_path,
                                                         no_fit):
@@ -83,6 +86,9 @@ def test_a_parameter_the_case_lacks_or_never_reads_is_refused(case, params, mess
      "line 2, cells = 6: expected at most 4 (quantity,t,x,value)"),
     ("sediment_front,0.1,,0.22\nsediment_front,0.1,,0.30\n",
      "line 3, value = 0.3: line 2 gives sediment_front at t = 0.1 s the value 0.22"),
+    # the old code fitted a prediction of 0 throughout
+    ("sediment_front,0.1,,0.22\nwater_front,0.2,,0.5\n",
+     "line 3, quantity = 'water_front': the case has no water block (its blocks: sediment)"),
 ])
 def test_bad_observation_rows_are_refused_with_file_and_line(rows, message, capsys, tmp_path,
                                                               no_fit):
@@ -90,6 +96,48 @@ def test_bad_observation_rows_are_refused_with_file_and_line(rows, message, caps
     line = refused(argv, capsys, tmp_path)
     assert line == f"error: {tmp_path / 'obs.csv'}: {message}" or line.startswith(
         f"error: {tmp_path / 'obs.csv'}: {message};"), line
+
+
+def test_a_zero_value_is_refused_by_eq26_and_kept_by_lsq(capsys, tmp_path, no_fit):
+    """eq. 26 divides by the observed value: the old code silently took a zero's residual in
+    metres among the relative ones."""
+    data = "quantity,t,x,value\nsediment_height,0.1,0.3,0.0\nsediment_front,0.2,,0.22\n"
+    line = refused(calibrate_argv(tmp_path, [], data=data), capsys, tmp_path)
+    assert line == (f"error: {tmp_path / 'obs.csv'}: line 2, value = 0: eq. 26 (--loss eq26, "
+                    f"the default) divides by the observed value; fit with --loss lsq, or leave "
+                    f"it out"), line
+    with pytest.raises(AssertionError, match="a fit was started"):  # lsq: no refusal
+        main(calibrate_argv(tmp_path, ["--loss", "lsq"], data=data))
+
+
+def test_a_data_set_the_case_cannot_predict_is_refused(capsys, tmp_path, no_fit):
+    argv = calibrate_argv(tmp_path, ["--data", "birnbaum", "--set", "t_end=0.3"], case="dam_break",
+                          params="alpha")
+    line = refused(argv, capsys, tmp_path)
+    assert line == ("error: --data birnbaum: its sediment_front observations cannot be fitted: "
+                    "the case has no sediment block (its blocks: water)"), line
+
+
+def test_a_start_outside_the_bounds_is_noted(capsys, tmp_path, no_fit):
+    """The old code moved the start onto the bound without a word."""
+    argv = calibrate_argv(tmp_path, ["--start", "case", "--bounds", "sediment.K=100:200"])
+    with pytest.raises(AssertionError, match="a fit was started"):
+        main(argv)
+    err = capsys.readouterr().err
+    assert "note: sediment.K's start " in err and "lies outside its bounds 100..200: the fit " \
+        "starts from 100" in err, err
+
+
+def test_a_parameter_without_default_bounds_starts_from_the_case_without_a_note(
+        capsys, tmp_path, no_fit):
+    """The note's first version looked up bounds every fitted name has not (a KeyError
+    traceback for `--params alpha --set alpha=0.03`)."""
+    argv = calibrate_argv(tmp_path, ["--set", "alpha=0.03", "--set", "t_end=0.05"],
+                          data="quantity,t,x,value\nwater_front,0.05,,0.5\n", case="dam_break",
+                          params="alpha")
+    with pytest.raises(AssertionError, match="a fit was started"):
+        main(argv)
+    assert "lies outside its bounds" not in capsys.readouterr().err
 
 
 def test_the_same_value_twice_is_kept(tmp_path):

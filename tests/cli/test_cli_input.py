@@ -152,6 +152,29 @@ def test_a_vary_that_changes_the_scene_names_the_key_and_its_values(tmp_path, ca
     assert not out.exists()
 
 
+def test_an_ensemble_too_large_for_memory_is_refused_before_its_members_are_made(
+        tmp_path, capsys, monkeypatch):
+    """The old code made and validated a million configs (silent for minutes) before anything."""
+    loads = []
+    load = case.load
+    monkeypatch.setattr(case, "load", lambda *a, **k: (loads.append(a), load(*a, **k))[1])
+    assert exit_code(["ensemble", "still_tank", *TINY, "--vary", "eps_xsph=0.1:0.2:1000000",
+                      "--out", str(tmp_path / "ens")]) == 2
+    assert one_line(capsys).startswith("error: --vary: 1000000 members of ")
+    assert len(loads) == 1 and not (tmp_path / "ens").exists()
+
+
+def test_a_vary_that_turns_a_term_off_says_so(tmp_path, capsys):
+    """The old message blamed the initial particles (identical here) and c0 / mu_max."""
+    assert exit_code(["ensemble", "still_tank", *TINY, "--vary", "eps_xsph=0.0,0.5",
+                      "--out", str(tmp_path / "ens")]) == 2
+    assert one_line(capsys) == (
+        "error: --vary eps_xsph: eps_xsph = 0 and eps_xsph = 0.5 change the compiled scene (the "
+        "terms compiled differ: xsph False against True); vary only values that keep every term "
+        "on or every member's off (a value of 0 leaves its term out): run such a member on its "
+        "own")
+
+
 @pytest.mark.parametrize("argv, message", [
     ([], "error: the following arguments are required: command; see sphjax --help"),
     (["--bogus"], "error: the following arguments are required: command; see sphjax --help"),
