@@ -10,8 +10,10 @@ tests/ensemble/test_multihost.py).
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
+import math
 import sys
 import time as _time
 
@@ -21,7 +23,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import case, neighbors, rollout
+from . import case, checks, neighbors, rollout
 from .case import CaseError
 from .rollout import Rate, Unstable, describe_bad, initial_state, scan_steps, show_progress
 from .step import make_step, neighbor_search
@@ -87,6 +89,16 @@ def members(cfg_source, overrides, varies) -> tuple[list[dict], list[str], np.nd
             if k == key or k.startswith(key + "."):
                 raise CaseError(f"--set {o.strip()} and --vary {k}: both give {k}, and each "
                                 f"member runs at its --vary value; drop one of them")
+    n = math.prod(len(v) for _, v in varies)
+    base = case.load(cfg_source, overrides)  # before making n configs (a typo could ask 1e6)
+    # each accelerator holds its share of the members; CPU devices share the host's memory
+    share = jax.device_count() if jax.default_backend() != "cpu" else 1
+    limit = share * checks.MAX_PARTICLES // (2 if base["precision"] == "float64" else 1)
+    each = checks.particle_count(base)
+    if n * each > limit:
+        raise CaseError(f"--vary: {n} members of {each} particles each, "
+                        f"over the {limit:.0e} particles that memory can hold together; vary "
+                        f"fewer values")
     grid = np.array(list(itertools.product(*[v for _, v in varies])), float)
     cfgs = [case.load(cfg_source, [*overrides, *(f"{k}={float(v)!r}" for k, v in zip(keys, row))])
             for row in grid]
@@ -98,24 +110,35 @@ def batch(cfgs):
     built = [case.build(c) for c in cfgs]
     scene, particles, _ = built[0]
     for (s, p, _), c in zip(built[1:], cfgs[1:]):
-        same = s == scene and all(np.array_equal(getattr(p, f), getattr(particles, f))
-                                  for f in ("position", "density", "mass", "phase"))
-        if not same:
-            raise CaseError(_scene_change(cfgs[0], c, scene, s))
+        same_particles = all(np.array_equal(getattr(p, f), getattr(particles, f))
+                             for f in ("position", "density", "mass", "phase"))
+        if s != scene or not same_particles:
+            raise CaseError(_scene_change(cfgs[0], c, scene, s, same_particles))
     params = jax.tree.map(lambda *xs: jnp.stack(xs), *[b[2] for b in built])
     return scene, particles, params
 
 
-def _scene_change(first, other, scene, other_scene) -> str:
-    """The refusal of two members that need two compiled scenes, naming the varied keys and
-    the two members' values of them."""
+def _scene_change(first, other, scene, other_scene, same_particles: bool) -> str:
+    """The refusal of two members that need two compiled scenes, naming the varied keys, the
+    two members' values of them and what differs: dt, the initial particles, or a physics term
+    that one member's value leaves out (a 0 turns a term off: `scene.py`)."""
     keys = [k for k in PARAM_KEYS if other.get(k) != first.get(k)]
     values = lambda c: ", ".join(f"{k} = {c[k]:g}" for k in keys)  # noqa: E731
-    what = (f"dt = {scene.dt:.3g} s against {other_scene.dt:.3g} s" if other_scene.dt != scene.dt
-            else "their initial particles differ")
+    if other_scene.dt != scene.dt:
+        what, fix = (f"dt = {scene.dt:.3g} s against {other_scene.dt:.3g} s", "leave dt unchanged "
+                     "(c0 sets it, sediment.mu_max through the viscous limit)")
+    elif not same_particles:
+        what, fix = ("their initial particles differ", "leave the initial particles unchanged "
+                     "(c0 sets their hydrostatic density)")
+    else:
+        terms = [f"{f.name} {getattr(scene, f.name)} against {getattr(other_scene, f.name)}"
+                 for f in dataclasses.fields(scene)
+                 if getattr(scene, f.name) != getattr(other_scene, f.name)]
+        what, fix = (f"the terms compiled differ: {'; '.join(terms)}", "keep every term on or "
+                     "every member's off (a value of 0 leaves its term out): run such a member "
+                     "on its own")
     return (f"--vary {', '.join(keys)}: {values(first)} and {values(other)} change the compiled "
-            f"scene ({what}); vary only parameters that leave dt and the initial particles "
-            f"unchanged (c0 sets both, sediment.mu_max dt through the viscous limit)")
+            f"scene ({what}); vary only values that {fix}")
 
 
 def ensemble_mesh():
@@ -231,8 +254,9 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
             if k == 1:
                 states = prime(states0, params, nbrs)
             n_realloc += 1
-            if talk:  # as rollout.simulate says it: an overflow is never silent
-                print(f"\nneighbour list overflow at frame {k} (member {worst}): reallocated "
+            if rank0:  # as rollout.simulate says it: an overflow is never silent (--quiet too)
+                lead = "\n" if talk else ""  # off the progress line
+                print(f"{lead}neighbour list overflow at frame {k} (member {worst}): reallocated "
                       f"with {neighbors.describe(shared)} for all members, redoing the chunk",
                       file=stream)
         dt_chunk = _time.perf_counter() - t0

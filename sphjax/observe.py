@@ -6,6 +6,7 @@ position (an excluded particle, as `io.read_run` returns it) counts for nothing.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 
 def front(pos, dp: float, mask=None):
@@ -35,7 +36,11 @@ def kinetic_energy(vel, mass):
 
 
 def relative_rms(exact, simulated):
-    """eq. 26: sqrt(mean(((A_exact - A_sph) / A_exact)^2))."""
+    """eq. 26: sqrt(mean(((A_exact - A_sph) / A_exact)^2)). Two NumPy arrays give a float, in
+    their precision (the errors against the data, on the host: sphjax.data, plot); anything else
+    a JAX scalar (traceable). The fit's loss is eq. 26 with weights: calibrate/evaluate.py."""
+    if isinstance(exact, np.ndarray) and isinstance(simulated, np.ndarray):
+        return float(np.sqrt(np.mean(((exact - simulated) / exact) ** 2)))
     exact = jnp.asarray(exact)
     return jnp.sqrt(jnp.mean(((exact - simulated) / exact) ** 2))
 

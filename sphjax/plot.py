@@ -17,6 +17,13 @@ PHASE_COLORS = {Phase.WATER: "tab:blue", Phase.SEDIMENT: "tab:brown", Phase.WALL
                 Phase.GATE: "tab:red"}
 
 
+def _save(fig, path, dpi: int = 120) -> Path:
+    """Write a figure and free it."""
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return Path(path)
+
+
 def per_frame(reading, *frames, **fixed):
     """reading(*one_frame, **fixed) of every frame (frames: arrays with the frame first), as one
     compiled, vmapped call: a reading called frame by frame dispatches each of its operations
@@ -29,6 +36,21 @@ def per_frame(reading, *frames, **fixed):
 
 def _frame_at(run, t):
     return int(np.argmin(np.abs(run["time"] - t)))
+
+
+def profile_frames(time, times):
+    """{frame: legend label} of the profile times, each frame once, and a note naming the times
+    after the run's last frame (a case's own when --set t_end shortened the run, or a stopped
+    run): those are drawn once, as the last frame marked so (each was drawn as that frame, under
+    the frame's time, one curve on another and the legend repeating)."""
+    late = [t for t in times if t > time[-1] + 1e-6]
+    frames = {}
+    for t in times:
+        k = _frame_at({"time": time}, t)
+        frames[k] = f"t = {time[k]:.2f} s" + (" (last frame)" if t in late else "")
+    note = f"profile times t = {', '.join(f'{t:g}' for t in late)} s are after the run's end"
+    note = note if late else ""
+    return frames, note
 
 
 def shown(run, k):
@@ -82,8 +104,10 @@ def snapshots(run, times, out_dir) -> list[Path]:
         solid = on & (phase > Phase.SEDIMENT)
         pos = run["position"][k]
         speed = np.linalg.norm(run["velocity"][k], axis=-1)
+        # "compressed", not constrained: the latter sized the margins before the equal aspect
+        # widened the panels, which cut the y label off a stacked (dam break) snapshot
         fig, axes = plt.subplots(rows, cols, figsize=figsize, sharex=True, sharey=True,
-                                 constrained_layout=True, squeeze=False)
+                                 layout="compressed", squeeze=False)
         axes = axes.ravel()
         colors = [PHASE_COLORS[Phase(p)] for p in phase[on]]
         axes[0].scatter(pos[on, 0], pos[on, 1], c=colors, s=size, lw=0)
@@ -110,9 +134,7 @@ def snapshots(run, times, out_dir) -> list[Path]:
         gone = f", {excluded} excluded particle(s) not shown" if excluded else ""
         fig.suptitle(f"t = {run['time'][k]:.3f} s{gone}")
         path = out_dir / f"snapshot_t{run['time'][k]:.3f}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, path, dpi=110))
     return paths
 
 
@@ -170,8 +192,7 @@ def martin_moyce(run, out_dir, g: float = 9.81):
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     path = Path(out_dir) / "martin_moyce.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return path, err
 
 
@@ -186,19 +207,24 @@ def energy(run, out_dir):
     m = run["mass"][:nf]
     ek = per_frame(observe.kinetic_energy, run["velocity"][:, :nf], mass=m)
     fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
-    peak = float(np.nanmax(ek)) if np.isfinite(ek).any() else 0.0
-    if peak > 0:
-        floor = peak * 10.0 ** -ENERGY_DECADES
-        ax.semilogy(run["time"], np.maximum(ek, floor))
-        ax.set_ylim(max(floor, ek[ek >= floor].min() / 2), peak * 2)
-    else:
-        ax.plot(run["time"], ek)
+    _energy_lines(ax, run["time"], ek[None])
     ax.set(xlabel="t (s)", ylabel="E_k (J/m)", title="kinetic energy, eq. 27")
     ax.grid(alpha=0.3)
     path = Path(out_dir) / "kinetic_energy.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return path
+
+
+def _energy_lines(ax, t, ek, labels=(), colors=()):
+    """Rows of `ek` (M, F) against t as `energy` draws them: log axis at most ENERGY_DECADES
+    below the peak, values below at that floor; linear when E_k is nowhere positive."""
+    peak = float(np.nanmax(ek)) if np.isfinite(ek).any() else 0.0
+    floor = peak * 10.0 ** -ENERGY_DECADES
+    for m, e in enumerate(ek):
+        kw = dict(label=labels[m] if labels else None, c=colors[m] if len(colors) else None)
+        ax.semilogy(t, np.maximum(e, floor), **kw) if peak > 0 else ax.plot(t, e, **kw)
+    if peak > 0:
+        ax.set_ylim(max(floor, ek[ek >= floor].min() / 2), peak * 2)
 
 
 def _sediment_arrays(run):
@@ -227,23 +253,22 @@ def sediment(run, stations, profile_times, out_dir, *, h: float):
     ax.set(xlabel="t (s)", ylabel="sediment height (m)", title="sediment height at stations")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.savefig(Path(out_dir) / "sediment_stations.png", dpi=120)
-    plt.close(fig)
+    _save(fig, Path(out_dir) / "sediment_stations.png")
 
     xs = np.linspace(pos[0, :, 0].min(), pos[0, :, 0].max(), 200)
     fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
-    for t in [0.0, *profile_times]:
-        k = _frame_at(run, t)
+    frames, note = profile_frames(run["time"], [0.0, *profile_times])
+    for k, when in frames.items():
         prof = observe.sediment_height(jnp.asarray(pos[k]), jnp.asarray(vol[k]), jnp.asarray(sed), xs, b)
         fs = observe.free_surface_height(jnp.asarray(pos[k]), jnp.asarray(vol[k]),
                                          jnp.ones(nf, bool), xs, b)
-        line, = ax.plot(xs, prof, label=f"sediment, t = {run['time'][k]:.2f} s")
-        ax.plot(xs, fs, "--", c=line.get_color(), lw=0.8, label=f"free surface, t = {run['time'][k]:.2f} s")
-    ax.set(xlabel="x (m)", ylabel="y (m)", title="surface profiles (smooth column integrals)")
+        line, = ax.plot(xs, prof, label=f"sediment, {when}")
+        ax.plot(xs, fs, "--", c=line.get_color(), lw=0.8, label=f"free surface, {when}")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="surface profiles (smooth column integrals)"
+           + (f"\n{note}" if note else ""))
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    fig.savefig(Path(out_dir) / "sediment_profiles.png", dpi=120)
-    plt.close(fig)
+    _save(fig, Path(out_dir) / "sediment_profiles.png")
     ok = np.isfinite(naive)
     return float(np.max(np.abs(smooth - naive)[ok])) if ok.any() else float("nan")
 
@@ -264,14 +289,26 @@ def vectors(run, t, out_dir):
     sc = ax.scatter(pos[fluid, 0], pos[fluid, 1], c=p[fluid], s=size, cmap="coolwarm", lw=0)
     ax.scatter(pos[solid, 0], pos[solid, 1], c="0.3", s=size, lw=0)
     arrows = fluid[::max(1, len(fluid) // 1500)]
-    ax.quiver(pos[arrows, 0], pos[arrows, 1], vel[arrows, 0], vel[arrows, 1], width=0.0015)
+    q = ax.quiver(pos[arrows, 0], pos[arrows, 1], vel[arrows, 0], vel[arrows, 1], width=0.0015)
+    fastest = np.max(np.linalg.norm(vel[arrows], axis=-1), initial=0.0)
+    if fastest > 0:  # (at rest the arrows have no length to key: quiver's scale is 0)
+        speed = round_down(fastest)
+        ax.quiverkey(q, 0.95, 1.03, speed, f"{speed:g} m/s", labelpos="W", coordinates="axes")
     fig.colorbar(sc, ax=ax, label="pressure (Pa)")
-    ax.set(aspect="equal", xlim=box[:2], ylim=box[2:], xlabel="x (m)", ylabel="y (m)",
-           title=f"velocity and pressure, t = {run['time'][k]:.3f} s")
+    ax.set(aspect="equal", xlim=box[:2], ylim=box[2:], xlabel="x (m)", ylabel="y (m)")
+    ax.set_title(f"velocity and pressure, t = {run['time'][k]:.3f} s", loc="left")
     path = Path(out_dir) / f"vectors_t{run['time'][k]:.3f}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path)
     return path
+
+
+def round_down(v: float) -> float:
+    """1, 2 or 5 times a power of ten, the largest not above v (1 for v <= 0): the speed of a
+    vector picture's key arrow."""
+    if not v > 0:
+        return 1.0
+    e = 10.0 ** np.floor(np.log10(v))
+    return float(max(m * e for m in (1, 2, 5) if m * e <= v * (1 + 1e-9)))
 
 
 def front_vs_data(run, dataset: str, out_dir) -> float:
@@ -288,8 +325,7 @@ def front_vs_data(run, dataset: str, out_dir) -> float:
            title=f"front vs {dataset}")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.savefig(Path(out_dir) / f"front_vs_{dataset}.png", dpi=120)
-    plt.close(fig)
+    _save(fig, Path(out_dir) / f"front_vs_{dataset}.png")
     if dataset == "rondon_loose":
         profiles_vs_rondon(run, out_dir)
     return err["error"]
@@ -311,32 +347,62 @@ def profiles_vs_rondon(run, out_dir) -> dict:
         sim = np.asarray(observe.sediment_height(jnp.asarray(run["position"][k, :nf]),
                                                  jnp.asarray(vol[k]), jnp.asarray(sed), px, 2 * h))
         thick = py > 2e-3
-        errs[t] = float(np.sqrt(np.mean(((py[thick] - sim[thick]) / py[thick]) ** 2)))
+        errs[t] = observe.relative_rms(py[thick], sim[thick])
         line, = ax.plot(px, py, "o", ms=3, label=f"Rondon t = {t:g} s")
         ax.plot(px, sim, "-", c=line.get_color(), label=f"sphjax (eq. 26 {100 * errs[t]:.0f} %)")
     ax.set(xlabel="x (m)", ylabel="granular surface (m)", title="loose column profiles")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    fig.savefig(Path(out_dir) / "profiles_vs_rondon_loose.png", dpi=120)
-    plt.close(fig)
+    _save(fig, Path(out_dir) / "profiles_vs_rondon_loose.png")
     return errs
+
+
+def _ensemble_file(path, *fields):
+    """What every picture of an ensemble.h5 reads: (t, n_fluid, dp, phase, mass, the varied keys,
+    their values, the members' labels "key = value, ..."), then the fluid's part of each of
+    `fields` (B, F, Nf, ...)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        nf = int(f.attrs["n_fluid"])
+        values, keys = f["ensemble/values"][()], list(f["ensemble"].attrs["keys"])
+        labels = [", ".join(f"{k} = {x:.3g}" for k, x in zip(keys, v)) for v in values]
+        return (f["time"][()], nf, float(f.attrs["dp"]), f["phase"][:nf], f["mass"][:nf], keys,
+                values, labels, *(f[name][:, :, :nf] for name in fields))
+
+
+def ensemble_members(path, out_dir):
+    """ensemble_members.png: every member's kinetic energy (eq. 27) and water front (the fluid's
+    without water) against time, the picture of any ensemble (one without stations had none)."""
+    t, nf, dp, phase, mass, _, values, labels, pos, vel = _ensemble_file(path, "position",
+                                                                         "velocity")
+    shape = pos.shape[:2]  # (B, F)
+    ek = per_frame(observe.kinetic_energy, vel.reshape(-1, nf, 2), mass=mass).reshape(shape)
+    water = phase == Phase.WATER
+    fluid = "water" if water.any() else "fluid"
+    fronts = per_frame(observe.front, pos.reshape(-1, nf, 2), dp=dp,
+                       mask=water if water.any() else None).reshape(shape)
+    colors = plt.cm.viridis(np.linspace(0, 0.85, len(values)))  # not viridis' pale yellow end
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    _energy_lines(a1, t, ek, labels, colors)
+    for m, x in enumerate(fronts):
+        a2.plot(t, x, c=colors[m], label=labels[m])
+    a1.set(xlabel="t (s)", ylabel="E_k (J/m)", title="kinetic energy, eq. 27")
+    a2.set(xlabel="t (s)", ylabel="front x (m)", title=f"{fluid} front (foremost particle + dp/2)")
+    a2.ticklabel_format(axis="y", useOffset=False)
+    for ax in (a1, a2):
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    path = Path(out_dir) / "ensemble_members.png"
+    _save(fig, path)
+    return path
 
 
 def ensemble_summary(path, stations, times, out_dir, *, h: float):
     """Sediment height at the stations vs time for every member, and the scour depth at the
     first station and the water front at `times` against the (first) varied parameter."""
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        t = f["time"][()]
-        nf = int(f.attrs["n_fluid"])
-        dp = float(f.attrs["dp"])
-        phase = f["phase"][:nf]
-        mass = f["mass"][:nf]
-        values = f["ensemble/values"][()]
-        keys = list(f["ensemble"].attrs["keys"])
-        pos = f["position"][:, :, :nf]
-        rho = f["density"][:, :, :nf]
+    t, nf, dp, phase, mass, keys, values, labels, pos, rho = _ensemble_file(path, "position",
+                                                                           "density")
     sed = phase == Phase.SEDIMENT
     water = phase == Phase.WATER
     b = 2.0 * h
@@ -345,25 +411,25 @@ def ensemble_summary(path, stations, times, out_dir, *, h: float):
     heights = heights.reshape(pos.shape[0], pos.shape[1], -1)  # (B, F, S)
     fronts = np.array([[p[water, 0].max() + 0.5 * dp if water.any() else np.nan for p in pm]
                        for pm in pos])
-    label = lambda v: ", ".join(f"{k} = {x:.3g}" for k, x in zip(keys, v))
     fig, axes = plt.subplots(1, len(stations), figsize=(5 * len(stations), 4),
                              constrained_layout=True, squeeze=False)
     colors = plt.cm.viridis(np.linspace(0, 1, len(values)))
     for s, ax in enumerate(axes[0]):
-        for m, v in enumerate(values):
-            ax.plot(t, heights[m, :, s], c=colors[m], label=label(v))
+        for m, label in enumerate(labels):
+            ax.plot(t, heights[m, :, s], c=colors[m], label=label)
         ax.set(xlabel="t (s)", ylabel="sediment height (m)", title=f"x = {stations[s]:g} m")
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.savefig(Path(out_dir) / "ensemble_stations.png", dpi=120)
-    plt.close(fig)
+    _save(fig, Path(out_dir) / "ensemble_stations.png")
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     out = {}
-    for tt in times:
-        k = _frame_at({"time": t}, tt)
+    frames, note = profile_frames(t, times)
+    if note:
+        fig.suptitle(note)
+    for k, when in frames.items():
         scour = heights[:, 0, 0] - heights[:, k, 0]
-        a1.plot(values[:, 0], scour, "o-", label=f"t = {t[k]:.2f} s")
-        a2.plot(values[:, 0], fronts[:, k], "o-", label=f"t = {t[k]:.2f} s")
+        a1.plot(values[:, 0], scour, "o-", label=when)
+        a2.plot(values[:, 0], fronts[:, k], "o-", label=when)
         out[f"scour_x{stations[0]:g}_t{t[k]:.2f}"] = scour.tolist()
         out[f"front_t{t[k]:.2f}"] = fronts[:, k].tolist()
     a1.set(xlabel=keys[0], ylabel=f"scour depth at x = {stations[0]:g} m (m)", title="scour")
@@ -371,8 +437,7 @@ def ensemble_summary(path, stations, times, out_dir, *, h: float):
     for ax in (a1, a2):
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-    fig.savefig(Path(out_dir) / "ensemble_summary.png", dpi=120)
-    plt.close(fig)
+    _save(fig, Path(out_dir) / "ensemble_summary.png")
     return out
 
 
@@ -408,6 +473,5 @@ def probes(run, out_dir) -> dict:
     axes[-1, 0].set_xlabel("t (s)")
     every = g["attrs"]["interval"]
     axes[0, 0].set_title(f"probes, sampled every {every:.3g} s")
-    fig.savefig(Path(out_dir) / "probes.png", dpi=110)
-    plt.close(fig)
+    _save(fig, Path(out_dir) / "probes.png", dpi=110)
     return peaks

@@ -26,7 +26,7 @@ their areas, h the smoothing length:
 - sediment_level (x): the same over the sediment particles only (`observe.sediment_height`).
 - pressure (x, y): the Shepard-normalised kernel interpolation of the fluid pressure, each
   particle's Tait pressure (eos.pressure with its phase's rho0) carried hydrostatically from its
-  height to the sensor's (the static-wall form of Adami, Hu & Adams 2012, eq. 27, as in
+  height to the sensor's (the static-wall form of Adami, Hu & Adams 2012, their equation 27, as in
   `boundaries.wall_pressure`):
     p(x, y) = sum_j V_j W_j (p_j + rho_j g (y_j - y)) / (sum_j V_j W_j + eps),
   W_j = Wendland C2 of |r_j - (x, y)| with smoothing length h_s = smoothing x h (the key
@@ -150,6 +150,12 @@ def columns(specs) -> list[str]:
         return [f"{s['name']}_u", f"{s['name']}_v"] if s["kind"] == "velocity" else [s["name"]]
 
     return [c for s in specs for c in of(s)]
+
+
+def column_units(specs) -> dict[str, str]:
+    """{column: unit} of `columns(specs)` (UNITS of each probe's kind: a pressure sensor's in
+    Pa, a level gauge's in m, a velocity probe's name_u and name_v in m/s)."""
+    return {c: UNITS[s["kind"]] for s in specs for c in columns([s])}
 
 
 def flat(samples: dict, specs, xp=jnp):

@@ -241,9 +241,9 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             if k == 1:  # the first chunk's rates at t = 0 came from the overflowed list too
                 state = prime(state0, params, nbrs)
             n_realloc += 1
-            if progress:
-                print(f"\nneighbour list overflow at frame {k}: reallocated with "
-                      f"{neighbors.describe(nbrs)}, redoing the chunk", file=stream)
+            lead = "\n" if progress else ""  # never silent, --quiet too; off the progress line
+            print(f"{lead}neighbour list overflow at frame {k}: reallocated with "
+                  f"{neighbors.describe(nbrs)}, redoing the chunk", file=stream)
         dt_chunk = _time.perf_counter() - t0
         if k == 1:
             compile_s = dt_chunk
@@ -259,7 +259,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         if bad_step >= 0:
             try:
                 _record_exclusions(scene, particles, rep["excluded"], exclusions, k, bad_step,
-                                   stream if progress else None)
+                                   stream)  # never silent, --quiet too
             except Unstable:
                 if on_probes:
                     _hand_probes(on_probes, scene, k, samples, bad_step)

@@ -228,3 +228,123 @@ def test_sphjax_plot_reads_back_an_override_with_a_space(tmp_path, capsys):
     assert main(["plot", str(tmp_path)]) == 0, capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.glob("snapshot_*.png")) == [
         "snapshot_t0.050.png", "snapshot_t0.100.png"]
+
+
+@pytest.mark.parametrize("command", [["run", "dam_break"],
+                                     ["ensemble", "dam_break", "--vary", "alpha=0.02,0.03"]])
+def test_an_overflow_is_reported_with_quiet_too(command, tmp_path, capsys):
+    """--quiet leaves out the progress line, not the events: the old code printed an overflow
+    (and an exclusion) only with the progress line."""
+    assert main([*command, *OVERFLOW, "--quiet", "--out", str(tmp_path / "out")]) == 0
+    lines = capsys.readouterr().err.splitlines()
+    assert any(s.startswith("neighbour list overflow at frame") and "reallocated with capacity"
+               in s for s in lines), lines
+    assert not any(s.startswith("t = ") for s in lines), lines  # still no progress line
+
+
+def _still_run(cfg, times):
+    """A run dict of `cfg`'s initial particles standing still at `times` (no simulation)."""
+    _, particles, _ = case.build(cfg)
+    f, n = len(times), len(particles.phase)
+    return dict(attrs=dict(dp=cfg["dp"], n_fluid=int((particles.phase <= Phase.SEDIMENT).sum())),
+                time=np.asarray(times, float), phase=particles.phase, mass=particles.mass,
+                position=np.stack([particles.position] * f), velocity=np.zeros((f, n, 2)),
+                density=np.stack([particles.density] * f), pressure=np.zeros((f, n)))
+
+
+def test_a_stacked_snapshot_keeps_every_label_inside_the_figure(tmp_path, figures):
+    """The dam break's 6 m x 3 m tank stacks its panels: constrained layout sized the margins
+    before the equal aspect widened the panels, and cut `y (m)` off at the left edge."""
+    run = _still_run(case.load("cases/dam_break.toml", ["dp=0.1", "t_end=0.04"]), [0.0])
+    plot.snapshots(run, [0.0], tmp_path)
+    fig = figures[-1]
+    r = fig.canvas.get_renderer()
+    labels = [ax.yaxis.label for ax in fig.axes if ax.get_ylabel() == "y (m)"]
+    assert len(labels) == 3
+    for artist in [*labels, *fig.axes]:
+        box = artist.get_window_extent(r) if artist in labels else artist.get_tightbbox(r)
+        assert 0 <= box.x0 and box.x1 <= fig.bbox.x1 and 0 <= box.y0 and box.y1 <= fig.bbox.y1, \
+            (artist, box, fig.bbox)
+
+
+def test_profile_times_after_the_run_are_drawn_once_as_its_last_frame(tmp_path, figures):
+    """lab_gate with --set t_end=0.25: its profile times 0.32 and 0.52 s both drew the last
+    frame under that frame's time, one curve on the other and the legend repeating."""
+    cfg = case.load("cases/lab_gate.toml", ["dp=0.05", "t_end=0.04"])
+    run = _still_run(cfg, [0.0, 0.02, 0.04])
+    plot.sediment(run, cfg["observe.stations"], [0.02, 0.32, 0.52], tmp_path, h=case.h_of(cfg))
+    ax = figures[-1].axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len(labels) == len(set(labels)) == 6, labels  # t = 0, 0.02 and the last frame
+    assert "sediment, t = 0.04 s (last frame)" in labels, labels
+    assert "profile times t = 0.32, 0.52 s are after the run's end" in ax.get_title()
+    # the ensemble's summary: each time once, the same way
+    path = tmp_path / "ensemble.h5"
+    scene, particles, params = case.build(cfg)
+    writer = sio.EnsembleWriter(path, scene, particles, cfg, ["gate.speed"], [[0.4], [0.6]],
+                                [cfg["c0"]] * 2, "test")
+    for t in run["time"]:
+        writer.write(SimpleNamespace(**{k: np.stack([run[k][0]] * 2) for k in
+                                        ("position", "velocity", "density")}, time=[t, t]))
+    writer.close()
+    figs = plot.ensemble_summary(path, cfg["observe.stations"], [0.32, 0.52], tmp_path,
+                                 h=case.h_of(cfg))
+    assert sorted(figs) == ["front_t0.04", "scour_x0.05_t0.04"], figs
+    for ax in figures[-1].axes:
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["t = 0.04 s (last frame)"]
+    assert "0.32, 0.52 s are after the run's end" in figures[-1].get_suptitle()
+
+
+def test_vector_plot_has_a_key_of_a_round_speed(tmp_path, figures):
+    run, _ = _run_with_an_excluded_particle(tmp_path)  # every particle at 0.1 m/s in frame 1
+    plot.vectors(run, 0.05, tmp_path)
+    (key,) = [a for ax in figures[-1].axes for a in ax.artists
+              if isinstance(a, matplotlib.quiver.QuiverKey)]
+    assert key.U == pytest.approx(0.1) and key.text.get_text() == "0.1 m/s"
+    assert [plot.round_down(v) for v in (0.0, 0.0034, 1.9, 2.3, 7.0, 10.0)] == [
+        1.0, 0.002, 1.0, 2.0, 5.0, 10.0]
+
+
+STALE = ["run.h5", "sediment_profiles.png", "vectors_t0.200.png", "snapshot_t0.300.png",
+         "probes.csv", "run.xdmf", "summary.json"]
+
+
+def test_a_run_into_a_used_folder_clears_the_earlier_runs_files_only(tmp_path):
+    """still_tank into a lab_gate run's folder left lab_gate's pictures beside its own."""
+    for name in [*STALE, "notes.txt", "figure.png", "ensemble_members.png", "sediment_notes.png"]:
+        (tmp_path / name).write_text("earlier")
+    tiny = ["--set", "dp=0.05", "--set", "t_end=0.1", "--quiet", "--out", str(tmp_path)]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["run", "still_tank", "--set", "dp=-1", *tiny[2:]]) == 2  # refused: untouched
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert main(["run", "still_tank", *tiny]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["ensemble_members.png", "figure.png", "kinetic_energy.png", "notes.txt",
+                     "run.h5", "run.xdmf", "sediment_notes.png", "snapshot_t0.000.png",
+                     "snapshot_t0.100.png", "summary.json"], names
+    assert (tmp_path / "notes.txt").read_text() == "earlier"
+
+
+def test_a_run_into_a_folder_without_an_earlier_run_removes_nothing(tmp_path):
+    """A user's own folder (--out .): their probes.csv or summary.json is not sphjax's."""
+    for name in ["probes.csv", "summary.json", "sediment_profiles.png"]:
+        (tmp_path / name).write_text("mine")
+    assert main(["run", "still_tank", "--set", "dp=0.05", "--set", "t_end=0.05", "--quiet",
+                 "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "probes.csv").read_text() == "mine"
+    assert (tmp_path / "sediment_profiles.png").read_text() == "mine"
+    assert (tmp_path / "run.h5").is_file()
+
+
+def test_an_ensemble_without_stations_pictures_its_members(tmp_path):
+    """dam_break and still_tank have no observe.stations: their ensembles wrote no picture. An
+    ensemble also clears the files of an earlier ensemble in its folder, and only those."""
+    for name in ["ensemble.h5", "ensemble_summary.png", "ensemble_stations.png", "notes.txt",
+                 "run.h5"]:
+        (tmp_path / name).write_text("earlier")
+    assert main(["ensemble", "still_tank", "--vary", "alpha=0.01,0.02", "--set", "dp=0.05",
+                 "--set", "t_end=0.1", "--quiet", "--out", str(tmp_path)]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["ensemble.h5", "ensemble.json", "ensemble_members.png", "notes.txt",
+                     "run.h5"], names
+    assert matplotlib.image.imread(tmp_path / "ensemble_members.png").shape[1] > 600
