@@ -9,6 +9,8 @@ from importlib import resources
 
 import numpy as np
 
+from .observe import relative_rms
+
 MM = "martin_moyce_1952"
 
 
@@ -72,14 +74,15 @@ def martin_moyce_errors(t, front_x, height, *, a: float, g: float) -> dict:
     # Diagnostic only: the delay that would fit this run best (re-fitted per run).
     shift, shifted = best_delay(T[kf], Z[kf], Ts, Zs)
     return dict(front=lagged, front_raw=raw, start_lag_T=MM_START_LAG_T, n_front=int(kf.sum()),
-                height=float(np.sqrt(np.mean(((H[kh] - hh) / H[kh]) ** 2))), n_height=int(kh.sum()),
+                height=relative_rms(H[kh], hh), n_height=int(kh.sum()),
                 front_best_shift_T=shift, front_shifted=shifted)
 
 
 def best_delay(T, Z, Ts, Zs, shifts=np.linspace(0.0, 1.0, 201)):
     """The delay dT of a simulated curve Zs(Ts) that minimises its eq. 26 error against (T, Z):
     (dT, the error left)."""
-    err = [float(np.sqrt(np.mean(((Z - np.interp(T - s, Ts, Zs)) / Z) ** 2))) for s in shifts]
+    Z = np.asarray(Z, float)
+    err = [relative_rms(Z, np.interp(T - s, Ts, Zs)) for s in shifts]
     best = int(np.argmin(err))
     return float(shifts[best]), err[best]
 
@@ -116,7 +119,7 @@ def front_error(t_obs, x_obs, t_sim, x_sim) -> dict:
     """eq. 26 of a simulated front against observed points up to the end of the simulation."""
     keep = (t_obs <= t_sim[-1] + 1e-9) & (t_obs >= t_sim[0])
     xs = np.interp(t_obs[keep], t_sim, x_sim)
-    return dict(error=float(np.sqrt(np.mean(((x_obs[keep] - xs) / x_obs[keep]) ** 2))),
+    return dict(error=relative_rms(np.asarray(x_obs[keep]), xs),
                 n=int(keep.sum()))
 
 

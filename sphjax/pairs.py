@@ -13,7 +13,8 @@ reduction, where (Nf, K, 2) arrays cost a reduction over the size-2 axis for eve
   rx, ry r_ij = r_i - r_j, m
   r2     |r_ij|^2, m^2
   w      W_ij on fluid pairs, else 0, 1/m^2
-  f      F_ij = (dW/dr)/r on fluid pairs, else 0, 1/m^4: grad_i W_ij = r_ij F_ij
+  f      F_ij = (dW/dr)/r on fluid pairs, else 0, 1/m^4: grad_i W_ij = r_ij F_ij (the
+         gradient in eq. 1-3's sums)
   f_wall F_ib on boundary neighbours within the support, else 0, 1/m^4
   vx, vy v_ij = v_i - v_j, m/s
   rows   None, or (for the wall pass, `build_wall`) the fluid row of each of the (W, S) rows

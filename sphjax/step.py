@@ -153,7 +153,7 @@ def make_rates(scene, particles, boundary_motion=None, axis_name=None, flat_gath
             acc = tuple(a.at[wall_rows].add(b, mode="drop") for a, b in zip(acc, wall_acc))
             if wall_drho is not None:
                 drho = drho.at[wall_rows].add(wall_drho, mode="drop")
-        acc = jnp.stack([acc[0], acc[1] - params.gravity], axis=-1)
+        acc = jnp.stack([acc[0], acc[1] - params.gravity], axis=-1)  # eq. 5: the sums + g
         drdt = vel_f + jnp.stack(corr, axis=-1) if scene.xsph else vel_f
         max_m = jnp.max(jnp.abs(m), initial=0.0)
 

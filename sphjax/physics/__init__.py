@@ -42,7 +42,8 @@ def neighbour_pr(pairs, f, c0):
     """p_j / rho_j^2 (Nf, K), the neighbour's share of eq. 6's bracket: with f.rho0 set,
     p_j = B ((rho_j / rho0)^gamma - 1) in the slot (eos.pressure, gamma = 7 by multiplications)
     from the gathered rho_j, else the gathered f.p / f.rho^2. A boundary particle's density is
-    eos.density of its (Adami) pressure, so the first is its pressure to float round-off."""
+    eos.density of its (Adami) pressure, so the first is its pressure to float round-off.
+    (The EOS, eq. 14, written out here: one-phase scenes take this path, not eos.pressure.)"""
     if f.rho0 is None:
         return pairs.gather(f.p / (f.rho * f.rho))
     rho_j = pairs.gather(f.rho)

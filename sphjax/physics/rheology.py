@@ -23,7 +23,8 @@ GDOT_FLOOR = 1e-6  # 1/s: keeps gdot^(n-1) finite for shear-thinning HB at rest
 
 
 def velocity_gradient(pairs, f, n_fluid: int):
-    """grad v_i = sum_j (m_j / rho_j) (v_j - v_i) (x) grad_i W_ij over fluid neighbours, 1/s.
+    """grad v_i = sum_j (m_j / rho_j) (v_j - v_i) (x) grad_i W_ij over fluid neighbours, 1/s:
+    PHYSICS.md eq. 1-3's gradient (with its sign correction) in the difference form.
 
     Returns L (Nf, 2, 2) with L[a, b] = d v_a / d x_b (its own reduction over the slots: the
     viscosity it gives enters the other terms' pair expressions)."""
