@@ -10,7 +10,12 @@ import sys
 from pathlib import Path
 
 from sphjax.case import CaseError
-from sphjax.cli import check_out, write_json  # --out and calibration.json as a run's
+from sphjax.cli import check_out, fresh_out, write_json  # --out and its files as a run's
+
+
+# what a fit writes; an earlier fit's in the folder are cleared (a fit without --landscape
+# showed the earlier one's landscape.png beside its own pictures)
+FIT_FILES = ("calibration.json", "loss_history.png", "fit_vs_observed.png", "landscape.png")
 
 
 def add_parser(sub):
@@ -289,7 +294,7 @@ def main(args) -> int:
                                                     res["standard_errors"], res["correlation"],
                                                     bounds=res["bounds"],
                                                     started_global=start_mode == "global")
-    out.mkdir(parents=True, exist_ok=True)  # only now: a refused or failed fit leaves none
+    fresh_out(out, FIT_FILES)  # only now: a refused or failed fit leaves none
     write_json(out / "calibration.json", res)
     plots.all(res, obs, out, observations.units(probes.column_units(cfg["probes"])))
     for line in res["identifiability"]:

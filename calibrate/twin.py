@@ -4,7 +4,10 @@
     python -m calibrate.twin --write OBS.csv [--truth 0.3,30] [--obs-width 1.5] [--noise 0.01]
 
 Synthetic sediment-height curves at x = 0.05 and 0.14 m of the lab case (every 0.02 s) from
-(mu_B*, tau_B*); fits start from 3x and 1/3x the truth. Prints JSON lines and a table.
+(mu_B*, tau_B*); fits start from 3x and 1/3x the truth. Prints a JSON line per fit, and writes
+them (twin.json) with each fit's own folder (start_3x/, start_0.333x/: calibration.json,
+loss_history.png, fit_vs_observed.png, as `sphjax calibrate` writes them) into --out (default
+runs/twin).
 --write saves the observations as a CSV for `sphjax calibrate lab_gate --data OBS.csv` instead,
 made as a measurement would differ from the model's observable: the column integral over a
 bump --obs-width times the model's width (2h), times (1 + noise N(0, 1)) at a fixed seed.
@@ -23,10 +26,11 @@ import numpy as np
 
 from sphjax import case, compile_cache
 from sphjax.case import CaseError
-from sphjax.cli import Parser
+from sphjax import probes
+from sphjax.cli import Parser, check_out, fresh_out, write_json
 
-from . import observations
-from .cli import check_iters
+from . import observations, plots
+from .cli import FIT_FILES, check_iters
 from .evaluate import FitUnstable
 from .fit import Fit, FitError
 from .observations import Observations
@@ -64,6 +68,7 @@ def parser() -> Parser:
     ap.add_argument("--method", default="lm", choices=("lm", "adam"))
     ap.add_argument("--iters", type=int, default=20)
     ap.add_argument("--x64", action="store_true")
+    ap.add_argument("--out", default=None, help="the fits' folder (default runs/twin)")
     ap.add_argument("--write", default=None, help="save the observations as this CSV, no fit")
     ap.add_argument("--truth", default=None, help="MU_B,TAU_B (default: TRUTH); with --write")
     ap.add_argument("--obs-width", type=float, default=None,
@@ -108,6 +113,11 @@ def check_write(text):
 def check_flags(a):
     """Every flag, before any simulation: -> (the case's config, the truth to write)."""
     check_write(a.write)
+    if a.write and a.out is not None:
+        raise CaseError(f"--out {a.out!r}: names the fits' folder; --write makes no fit (give "
+                        f"one of them)")
+    if not a.write:
+        check_out(a.out, "runs/twin")
     check_iters(a.iters)
     if not 0 <= a.noise < math.inf:
         raise CaseError(f"--noise {a.noise:g}: expected a finite relative noise >= 0 (the "
@@ -165,20 +175,33 @@ def write(a, cfg, truth):
     print(f"{len(obs)} observations -> {a.write}")
 
 
+STARTS = (3.0, 1.0 / 3.0)  # the fits' starts, times the truth
+
+
 def fits(a, cfg):
     obs = synthetic(cfg, noise=a.noise)
     truth = np.array(list(TRUTH.values()))
-    for start in (3.0, 1.0 / 3.0):
+    out = check_out(a.out, "runs/twin")
+    units = observations.units(probes.column_units(cfg["probes"]))
+    rows = []
+    for start in STARTS:
         fit = Fit(cfg, obs, list(TRUTH), bounds=BOUNDS)
         res = fit.run(method=a.method, iters=a.iters, p_init=truth * start,
                       log=lambda s: print(s, flush=True))
         rel = np.asarray(res["fitted"]) / truth - 1
         z = (np.asarray(res["fitted"]) - truth) / np.asarray(res["standard_errors"])
-        print(json.dumps(dict(start=start, noise=a.noise, fitted=res["fitted"],
-                              rel_error=rel.tolist(), standard_errors=res["standard_errors"],
-                              z_scores=z.tolist(), iterations=len(res["history"]),
-                              wall_s=res["wall_s"], traces=fit.traces,
-                              correlation=res["correlation"][0][1])))
+        rows.append(dict(start=start, noise=a.noise, fitted=res["fitted"],
+                         rel_error=rel.tolist(), standard_errors=res["standard_errors"],
+                         z_scores=z.tolist(), iterations=len(res["history"]),
+                         wall_s=res["wall_s"], traces=fit.traces,
+                         correlation=res["correlation"][0][1]))
+        print(json.dumps(rows[-1]))
+        folder = out / f"start_{start:.3g}x"
+        fresh_out(folder, FIT_FILES)
+        write_json(folder / "calibration.json", res)
+        plots.all(res, obs, folder, units)
+    write_json(out / "twin.json", dict(case=overrides(a), truth=TRUTH, fits=rows))
+    print(f"{len(rows)} fits -> {out}")
 
 
 if __name__ == "__main__":

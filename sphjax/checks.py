@@ -210,19 +210,29 @@ def c0_warning(cfg) -> str | None:
 def lattice_warnings(cfg, tolerance: float = 0.005) -> list[str]:
     """Blocks are filled with the cells of the dp lattice whose centres lie in them (`lattice`:
     a side of 7.14 dp from a lattice line gets 7): a side off the lattice by more than
-    `tolerance` (relative) is built shorter or longer than the case says, which shifts results
-    between resolutions. Warned about, not refused. (0.5 %: the Birnbaum lock, 0.2 m, is built
-    0.2016 m long at the calibration's dp 0.0084, 0.8 % more fluid, which moves the fitted
-    front's eq. 26 by about as much as the fit's last steps.)"""
+    `tolerance` (relative) is built shorter or longer than the case says, and a corner off it by
+    more than `tolerance` of the side is built moved by up to dp/2 (block corners sit on lattice
+    lines), either of which shifts results between resolutions. Warned about, not refused.
+    (0.5 %: the Birnbaum lock, 0.2 m, is built 0.2016 m long at the calibration's dp 0.0084,
+    0.8 % more fluid, which moves the fitted front's eq. 26 by about as much as the fit's last steps.)"""
     dp, out = cfg["dp"], []
     for i, b in enumerate(cfg["blocks"]):
-        n = [cells for _, cells in block_cells(b, dp)]
+        cells = block_cells(b, dp)
+        n = [k for _, k in cells]
         built = [k * dp for k in n]
-        if any(abs(m - b[side]) > tolerance * b[side] for m, side in zip(built, ("width", "height"))):
+        sides = (b["width"], b["height"])
+        corner = [first * dp for first, _ in cells]
+        moved = max(abs(c - b[key]) / side for c, key, side in zip(corner, "xy", sides))
+        if any(abs(m - side) > tolerance * side for m, side in zip(built, sides)):
             out.append(f"warning: blocks.{i} = {b['width']} x {b['height']} m is "
                        f"{b['width'] / dp:.2f} x {b['height'] / dp:.2f} dp (dp = {dp}): built as "
                        f"{n[0]} x {n[1]} particles = {built[0]:.4g} x {built[1]:.4g} m; "
                        f"a dp that divides both sides avoids this")
+        elif moved > tolerance:  # the right size, moved: its corner is between lattice lines
+            out.append(f"warning: blocks.{i}'s corner (x, y) = ({b['x']}, {b['y']}) m is "
+                       f"({b['x'] / dp:.2f}, {b['y'] / dp:.2f}) dp (dp = {dp}), off the lattice: "
+                       f"built from ({corner[0]:.4g}, {corner[1]:.4g}) m; a dp that divides "
+                       f"x and y avoids this")
     return out
 
 

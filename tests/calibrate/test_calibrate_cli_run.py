@@ -137,8 +137,12 @@ def test_start_auto_chooses_the_grid_unless_a_start_is_given():
 
 def test_the_plain_command_starts_from_the_grid(tmp_path):
     """No start given for the fitted parameters: --start auto (the default) evaluates the coarse
-    grid and starts LM from its best point, and says so in its defaults."""
+    grid and starts LM from its best point, and says so in its defaults. Into the folder of an
+    earlier fit with a landscape: that fit's files are cleared, a user's own file is kept."""
     csv, out = twin_csv(tmp_path), tmp_path / "fit"
+    out.mkdir()
+    for name in ("calibration.json", "landscape.png", "notes.txt"):
+        (out / name).write_text("earlier")
     argv = ["calibrate", "lab_gate", "--data", str(csv), "--iters", "0", "--refine", "none",
             "--out", str(out)]
     for s in REFINED:
@@ -150,6 +154,7 @@ def test_the_plain_command_starts_from_the_grid(tmp_path):
     np.testing.assert_allclose(res["initial"], g["best"], rtol=1e-6)
     assert any(d.startswith("start at the best point of a coarse grid") for d in res["defaults"])
     assert not any("--start global" in line for line in res["identifiability"])
+    assert not (out / "landscape.png").exists() and (out / "notes.txt").read_text() == "earlier"
 
 
 def test_a_fit_that_goes_unstable_names_the_point_step_time_and_particle(tmp_path, capsys):

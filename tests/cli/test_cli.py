@@ -57,6 +57,21 @@ def test_block_off_the_dp_lattice_is_warned_with_its_built_size():
     assert checks.lattice_warnings(case.load(CASE, ["dp=0.05"])) == []
 
 
+def test_block_corner_off_the_dp_lattice_is_warned_with_where_it_is_built():
+    from sphjax import case, checks
+
+    # the right size (9 x 10 particles) but its corner 0.02 m = 0.4 dp off the x lattice lines
+    cfg = case.load(CASE, ["dp=0.05", "blocks.0.x=0.02", "blocks.0.width=0.45"])
+    (warning,) = checks.lattice_warnings(cfg)
+    assert warning.startswith("warning: blocks.0's corner (x, y) = (0.02, 0.0) m is (0.40, 0.00) dp"), warning
+    assert "built from (0, 0) m" in warning
+    scene, particles, _ = case.build(cfg)
+    assert scene.n_fluid == 9 * 10
+    x = np.asarray(particles.position)[:scene.n_fluid, 0]
+    assert np.isclose(x.min(), 0.025) and np.isclose(x.max(), 0.425)  # the lattice's, not 0.045
+    assert checks.lattice_warnings(case.load(CASE, ["dp=0.05", "blocks.0.width=0.45"])) == []
+
+
 def test_smoke_run_writes_documented_hdf5(tmp_path):
     assert main(["run", CASE, "--out", str(tmp_path), "--quiet", *COARSE]) == 0
     with h5py.File(tmp_path / "run.h5") as f:
