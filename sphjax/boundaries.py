@@ -76,7 +76,7 @@ def wall_continuity(pairs, f, two_phase: bool = False):
     their volume m_b / rho_b enters, so a sediment particle is compressed by a wall as by its
     own phase (with eq. 12 it would get m_b = 1000 dp^2 instead of ~1650 dp^2: 0.61x)."""
     form = continuity.two_phase if two_phase else continuity.single_phase
-    return form(pairs, f, 0, grad_f=pairs.f_wall)
+    return form(pairs, f, 0, f_over_r=pairs.f_over_r_wall)
 
 
 def wall_friction(pairs, f, n_fluid: int, h: float, two_phase: bool = False):
@@ -87,11 +87,12 @@ def wall_friction(pairs, f, n_fluid: int, h: float, two_phase: bool = False):
     two_phase: the boundary particle also takes the fluid particle's density, with its own volume
     (m_b -> rho_i m_b / rho_b): a mirror of particle i, of either phase (eq. 10's
     4 m_b / (rho_i + rho_b)^2 with water's m_b, rho_b is 0.94x of it for sediment)."""
+    walls = dict(f_over_r=pairs.f_over_r_wall, mu_j=pairs.own(f.mu))
     if not two_phase:
-        return viscosity.laminar(pairs, f, n_fluid, h, grad_f=pairs.f_wall, mu_j=pairs.own(f.mu))
+        return viscosity.laminar(pairs, f, n_fluid, h, **walls)
     rho_i = pairs.own(f.rho)
-    return viscosity.laminar(pairs, f, n_fluid, h, grad_f=pairs.f_wall, mu_j=pairs.own(f.mu),
-                             rho_j=rho_i, mass_j=rho_i * pairs.gather(f.mass) / pairs.gather(f.rho))
+    return viscosity.laminar(pairs, f, n_fluid, h, **walls, rho_j=rho_i,
+                             mass_j=rho_i * pairs.gather(f.mass) / pairs.gather(f.rho))
 
 
 def wall_support(pairs, f, n_fluid: int, two_phase: bool = False):
@@ -118,7 +119,7 @@ def wall_support(pairs, f, n_fluid: int, two_phase: bool = False):
     else:
         pr = f.p / (f.rho * f.rho)
         bracket = pairs.own(pr) + pairs.gather(pr)
-    coef = pairs.shared(-pairs.gather(f.mass) * bracket * pairs.f_wall)
+    coef = pairs.shared(-pairs.gather(f.mass) * bracket * pairs.f_over_r_wall)
     return coef * pairs.rx, coef * pairs.ry
 
 

@@ -292,8 +292,8 @@ def _walls(cfg):
     The inner row is one spacing dp from the first fluid row, where the repulsion R(y) of eq. 18
     is zero, so fluid at rest is not kicked off the walls at t = 0, and the fluid's volume fills
     the tank exactly (a column of width a has its front at x = a). Both rows support the
-    pressure gradient (boundaries.wall_support, with boundaries.wall_pressure). Normals point into the tank; the corner
-    squares get the diagonal."""
+    pressure gradient (boundaries.wall_support, with boundaries.wall_pressure). Normals point
+    into the tank; the corner squares get the diagonal."""
     L, H, dp = cfg["tank.length"], cfg["tank.height"], cfg["dp"]
     nx, ny = checks.lattice(0.0, L, dp)[1], checks.lattice(0.0, H, dp)[1]
     xs = dp * (np.arange(-2, nx + 2) + 0.5)

@@ -214,7 +214,8 @@ def lattice_warnings(cfg, tolerance: float = 0.005) -> list[str]:
     more than `tolerance` of the side is built moved by up to dp/2 (block corners sit on lattice
     lines), either of which shifts results between resolutions. Warned about, not refused.
     (0.5 %: the Birnbaum lock, 0.2 m, is built 0.2016 m long at the calibration's dp 0.0084,
-    0.8 % more fluid, which moves the fitted front's eq. 26 by about as much as the fit's last steps.)"""
+    0.8 % more fluid, which moves the fitted front's eq. 26 by about as much as the fit's last
+    steps.)"""
     dp, out = cfg["dp"], []
     for i, b in enumerate(cfg["blocks"]):
         cells = block_cells(b, dp)

@@ -13,9 +13,9 @@ reduction, where (Nf, K, 2) arrays cost a reduction over the size-2 axis for eve
   rx, ry r_ij = r_i - r_j, m
   r2     |r_ij|^2, m^2
   w      W_ij on fluid pairs, else 0, 1/m^2
-  f      F_ij = (dW/dr)/r on fluid pairs, else 0, 1/m^4: grad_i W_ij = r_ij F_ij (the
-         gradient in eq. 1-3's sums)
-  f_wall F_ib on boundary neighbours within the support, else 0, 1/m^4
+  f_over_r       F_ij = (dW/dr)/r on fluid pairs, else 0, 1/m^4: grad_i W_ij = r_ij F_ij (the
+                 gradient in eq. 1-3's sums; kernels.f_over_r)
+  f_over_r_wall  F_ib on boundary neighbours within the support, else 0, 1/m^4
   vx, vy v_ij = v_i - v_j, m/s
   rows   None, or (for the wall pass, `build_wall`) the fluid row of each of the (W, S) rows
   key    None, or a scalar that is the same for every member of a vmapped batch (`Pairs.shared`)
@@ -48,8 +48,8 @@ class Pairs:
     ry: jax.Array
     r2: jax.Array
     w: jax.Array
-    f: jax.Array
-    f_wall: jax.Array
+    f_over_r: jax.Array
+    f_over_r_wall: jax.Array
     vx: jax.Array
     vy: jax.Array
     rows: jax.Array | None = None
@@ -127,11 +127,12 @@ def build(position, velocity, idx, *, n_fluid: int, h: float, key=None, flat=Fal
     inside = valid & (q < kernels.SUPPORT)
     fluid = inside & (j < n_fluid)
     wall = valid & (j >= n_fluid)
-    f = kernels.f_over_r(q, h)
+    f_over_r = kernels.f_over_r(q, h)
     u, v = velocity[:, 0], velocity[:, 1]
     return Pairs(j=jc, fluid=fluid, wall=wall, rx=rx, ry=ry, r2=r2,
-                 w=jnp.where(fluid, kernels.w(q, h), 0.0), f=jnp.where(fluid, f, 0.0),
-                 f_wall=jnp.where(wall & inside, f, 0.0),
+                 w=jnp.where(fluid, kernels.w(q, h), 0.0),
+                 f_over_r=jnp.where(fluid, f_over_r, 0.0),
+                 f_over_r_wall=jnp.where(wall & inside, f_over_r, 0.0),
                  vx=u[:n_fluid, None] - take(u, jc, flat), vy=v[:n_fluid, None] - take(v, jc, flat),
                  key=key, flat=flat)
 
@@ -157,10 +158,10 @@ def build_wall(position, velocity, boundary, wall_idx, rows, *, n_fluid: int, h:
     ry = take(y, own, flat)[:, None] - take(yb, jb, flat)
     r2 = rx * rx + ry * ry
     q = safe_norm(r2) / h
-    f = jnp.where(wall & (q < kernels.SUPPORT), kernels.f_over_r(q, h), 0.0)
+    f_over_r = jnp.where(wall & (q < kernels.SUPPORT), kernels.f_over_r(q, h), 0.0)
     zero = jnp.zeros_like(r2)
-    return Pairs(j=jc, fluid=jnp.zeros_like(wall), wall=wall, rx=rx, ry=ry, r2=r2, w=zero, f=zero,
-                 f_wall=f, vx=take(u, own, flat)[:, None] - take(ub, jb, flat),
+    return Pairs(j=jc, fluid=jnp.zeros_like(wall), wall=wall, rx=rx, ry=ry, r2=r2, w=zero,
+                 f_over_r=zero, f_over_r_wall=f_over_r, vx=take(u, own, flat)[:, None] - take(ub, jb, flat),
                  vy=take(v, own, flat)[:, None] - take(vb, jb, flat), rows=own, key=key, flat=flat)
 
 

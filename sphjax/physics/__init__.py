@@ -1,5 +1,6 @@
 """One module per physics term of PHYSICS.md. Every term takes the shared `Pairs` and the
-per-particle `Fields` and returns a rate for the fluid rows (Nf, ...)."""
+per-particle `Fields` (the argument `f` of every term: f.rho, f.p, ...; the kernel's F_ij is
+`pairs.f_over_r`) and returns a rate for the fluid rows (Nf, ...)."""
 from __future__ import annotations
 
 import dataclasses

@@ -53,6 +53,6 @@ def diffusion(form: str, pairs, f, params, n_fluid: int, h: float, *, rho0, same
     elif form != "molteni":
         raise ValueError(f"unknown density diffusion {form!r}; allowed: {', '.join(FORMS)}")
     vol = pairs.gather(f.mass) / rho_j
-    coef = -2.0 * params.delta * h * params.c0 * pairs.r2 * pairs.f / (pairs.r2 + ETA2 * h * h)
+    coef = -2.0 * params.delta * h * params.c0 * pairs.r2 * pairs.f_over_r / (pairs.r2 + ETA2 * h * h)
     term = coef * psi * vol
     return term if same_phase is None else jnp.where(same_phase, term, 0.0)

@@ -12,7 +12,7 @@ from . import neighbour_pr
 
 def _apply(pairs, f, bracket):
     """-m_j bracket grad_i W_ij = -m_j bracket F_ij r_ij."""
-    coef = pairs.shared(-pairs.gather(f.mass) * bracket * pairs.f)
+    coef = pairs.shared(-pairs.gather(f.mass) * bracket * pairs.f_over_r)
     return coef * pairs.rx, coef * pairs.ry
 
 

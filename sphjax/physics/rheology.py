@@ -28,7 +28,7 @@ def velocity_gradient(pairs, f, n_fluid: int):
 
     Returns L (Nf, 2, 2) with L[a, b] = d v_a / d x_b (its own reduction over the slots: the
     viscosity it gives enters the other terms' pair expressions)."""
-    c = pairs.shared(-pairs.gather(f.mass / f.rho) * pairs.f)
+    c = pairs.shared(-pairs.gather(f.mass / f.rho) * pairs.f_over_r)
     cu, cv = c * pairs.vx, c * pairs.vy
     ux, uy, vx, vy = (jnp.sum(e, axis=1) for e in (cu * pairs.rx, cu * pairs.ry, cv * pairs.rx, cv * pairs.ry))
     return jnp.stack([jnp.stack([ux, uy], -1), jnp.stack([vx, vy], -1)], -2)

@@ -27,15 +27,15 @@ def artificial(pairs, f, params, m, n_fluid: int):
     return jnp.where(m < 0.0, pi, 0.0)
 
 
-def laminar(pairs, f, n_fluid: int, h: float, *, grad_f=None, mu_j=None, rho_j=None,
+def laminar(pairs, f, n_fluid: int, h: float, *, f_over_r=None, mu_j=None, rho_j=None,
             mass_j=None):
     """eq. 10: 4 m_j (mu_i + mu_j) (r_ij . grad_i W_ij) / ((rho_i + rho_j)^2 (|r_ij|^2 + 0.01 h^2)) v_ij.
 
-    Pair expression (x, y), m/s^2 once summed. grad_f: the F_ij of the pairs to sum over
-    (default the fluid pairs', pairs.f); mu_j, rho_j, mass_j: (Nf, K) neighbour values in
+    Pair expression (x, y), m/s^2 once summed. f_over_r: the F_ij of the pairs to sum over
+    (default the fluid pairs', pairs.f_over_r); mu_j, rho_j, mass_j: (Nf, K) neighbour values in
     place of the gathered ones (the walls' friction, boundaries.wall_friction)."""
-    grad_f = pairs.f if grad_f is None else grad_f
-    rg = pairs.r2 * grad_f  # r_ij . grad_i W_ij = |r_ij|^2 F_ij
+    f_over_r = pairs.f_over_r if f_over_r is None else f_over_r
+    rg = pairs.r2 * f_over_r  # r_ij . grad_i W_ij = |r_ij|^2 F_ij
     mu = pairs.own(f.mu) + (pairs.gather(f.mu) if mu_j is None else mu_j)
     rho = pairs.own(f.rho) + (pairs.gather(f.rho) if rho_j is None else rho_j)
     mass = pairs.gather(f.mass) if mass_j is None else mass_j
