@@ -243,13 +243,13 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
             worst = int(np.argmax(rep["occupancy"]))
             if attempt > rollout.MAX_REALLOCATIONS:
                 raise rollout.overflow_stop(scene, k, shared, attempt - 1, member=worst)
-            # one member's list for all (each rebuilds from it where it has moved past the skin)
-            if neighbors.sublists_only(rep["overflow"]):  # K and the cell list were enough
-                shared = search.grow_sublists(jax.tree.map(lambda a: jnp.asarray(a[worst]),
-                                                           to_host(nbrs)))
-            else:
-                shared = search.allocate(jnp.asarray(to_host(states.position)[worst]),
-                                         extra_capacity=8 * attempt)
+            # one member's list for all (each rebuilds from it where it has moved past the skin),
+            # grown as a single run grows its own (NeighborSearch.grow): only the sub-lists when
+            # K and the cell list were enough
+            member = lambda tree: jax.tree.map(lambda a: jnp.asarray(a[worst]),  # noqa: E731
+                                               to_host(tree))
+            shared = search.grow(jnp.asarray(to_host(states.position)[worst]), member(nbrs),
+                                 member(new_nbrs), attempt)
             nbrs = shard(_stack(shared, n_pad), mesh)
             if k == 1:
                 states = prime(states0, params, nbrs)

@@ -133,8 +133,9 @@ class NeighborSearch:
     def allocate(self, position, extra_capacity: int = 0, grow_from=None):
         """A list of these positions with capacity_multiplier x their occupancy plus
         extra_capacity slots. grow_from: the list that overflowed, when reallocating (`grow`):
-        K is then never below its K, and sub-lists that ran out get at least twice its rows and
-        4 more slots."""
+        K is then never below its K (8 above it when its rows ran out), the cells' capacity 8
+        above its when its cell list ran out, and sub-lists that ran out get at least twice its
+        rows and 4 more slots."""
         with jax.numpy_rank_promotion("allow"):  # jax-md broadcasts implicitly
             return self._allocate(position, extra_capacity, grow_from)
 
@@ -155,8 +156,13 @@ class NeighborSearch:
 
     def _want(self, k, extra_capacity, grow_from):
         """The capacity asked for: jax-md's k + extra_capacity, never below the list it grows
-        from, rounded up to a multiple of 8 (so that reallocations reuse compiled shapes)."""
-        want = max(k + int(extra_capacity), 0 if grow_from is None else grow_from.idx.shape[1])
+        from (8 slots above it when that list's rows ran out), rounded up to a multiple of 8 (so
+        that reallocations reuse compiled shapes)."""
+        floor = 0
+        if grow_from is not None:
+            full = int(grow_from.error.code) & PEC.NEIGHBOR_LIST_OVERFLOW
+            floor = grow_from.idx.shape[1] + (8 if full else 0)
+        want = max(k + int(extra_capacity), floor)
         return want + (-want) % 8
 
     def _jax_md_allocate(self, r, extra_capacity, grow_from):
@@ -168,7 +174,9 @@ class NeighborSearch:
         return nbrs
 
     def _sized_allocate(self, r, extra_capacity, grow_from):
-        """The list `_jax_md_allocate` gives, element for element (tested), with jax-md's sizing
+        """The list `_jax_md_allocate` gives, element for element (tested; but for a grow_from
+        whose cell list ran out: its cells then 8 above that list's, and K as needed, where
+        jax-md's allocate grows both by the one extra capacity), with jax-md's sizing
         rules (partition.cell_list and neighbor_list's allocate: a cell capacity of
         capacity_multiplier x the fullest cell, K = capacity_multiplier x the most neighbours,
         both + the extra capacity asked for, K capped at the candidates and at N - 1) applied on
@@ -192,6 +200,8 @@ class NeighborSearch:
         want = self._want(k, extra_capacity, grow_from)
         if want != k:  # jax-md's second allocate: the extra capacity enlarges the cells too
             cap, k = cap + (want - k), k_of(cap + (want - k), want - k)
+        if grow_from is not None and int(grow_from.error.code) & PEC.CELL_LIST_OVERFLOW:
+            cap = max(cap, grow_from.cell_list_capacity + 8)  # a full cell list: 8 above it
         idx, cell_over, row_over = _dense_list_jit(r, tuple(self.box), cell_size, reach2, k,
                                                    cap)
         code = (PEC.CELL_LIST_OVERFLOW * bool(cell_over)
@@ -213,12 +223,18 @@ class NeighborSearch:
 
     def grow(self, position, nbrs, overflowed, attempt: int):
         """The list to redo a chunk with: nbrs was the chunk's list (of `position`, its start),
-        overflowed the list it ended with. A full main list is reallocated with 8 more slots
-        per attempt (`allocate`); when only a sub-list ran out, nbrs is kept (its K and its
-        cell list) and only its sub-lists are rebuilt, with twice the rows and 4 more slots."""
+        overflowed the list it ended with. The list is reallocated with jax-md's sizes of
+        `position` (capacity_multiplier x the fullest cell, x the most neighbours), and what ran
+        out at least 8 above the full list's (K, the cells' capacity: `allocate` with
+        grow_from), 8 more per further attempt; its sub-lists are sized as at any allocation.
+        (Adding 8 slots to jax-md's K and cells whatever ran out, and 16 x 8 rows and 8 slots to
+        the sub-lists, grew the lab case's list from 32 to 48 slots and its wall rows to 832 x
+        28 in its default run, every later step paying for it.) When only a sub-list ran out,
+        nbrs is kept (its K and its cell list) and only its sub-lists are rebuilt, with twice
+        the rows and 4 more slots."""
         if sublists_only(overflowed.did_buffer_overflow):
             return self.grow_sublists(nbrs, overflowed)
-        return self.allocate(position, extra_capacity=8 * attempt, grow_from=overflowed)
+        return self.allocate(position, extra_capacity=8 * (attempt - 1), grow_from=overflowed)
 
     def grow_sublists(self, nbrs, outgrow=None):
         """nbrs (its K, its cell list) with its sub-lists rebuilt on the host from its own idx,

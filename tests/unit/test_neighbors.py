@@ -37,6 +37,46 @@ def test_overflow_is_detected_and_reallocation_recovers():
     assert _pairs(bigger, len(dense)) == brute_force_pairs(dense, 0.06)
 
 
+def test_what_ran_out_grows_by_at_least_8_and_nothing_else_grows_with_it():
+    """When only K ran out, grow reallocates at jax-md's K of the chunk's start positions
+    (capacity_multiplier x the most neighbours), never under the full list's K + 8, and sizes
+    the sub-lists as a fresh allocation of those positions does: no extra slots or rows added
+    on top (the lab case's default run went from 32 to 48 slots and its wall rows from 768 x 20
+    to 832 x 28 so; now 40 and 704 x 20). A full cell list gets 8 more in its cells and keeps
+    K; a redone chunk that runs out again, 8 above that list."""
+    import dataclasses
+
+    from sphjax.neighbors import PEC
+
+    rng = np.random.default_rng(5)
+    nf = 600
+    pos = np.concatenate([rng.uniform([0.0, 0.0], [1.0, 0.6], size=(nf, 2)),
+                          np.stack([np.linspace(0, 1, 120), np.full(120, -0.01)], 1)])
+    s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.04, skin=0.01, n_fluid=nf)
+    fresh = s.allocate(jnp.asarray(pos))
+    k = fresh.idx.shape[1]
+
+    def ran_out(nbrs, bit):
+        return dataclasses.replace(nbrs, error=nbrs.error.update(bit, True))
+
+    tight = dataclasses.replace(fresh, idx=fresh.idx[:, :k - 16])  # a list 16 slots short
+    grown = s.grow(jnp.asarray(pos), tight, ran_out(tight, PEC.NEIGHBOR_LIST_OVERFLOW), 1)
+    assert grown.idx.shape == fresh.idx.shape  # jax-md's K here, not K + 8
+    for name in neighbors.SUBLISTS:
+        assert getattr(grown, name).shape == getattr(fresh, name).shape, name
+    np.testing.assert_array_equal(np.asarray(grown.idx), np.asarray(fresh.idx))
+    full = s.grow(jnp.asarray(pos), fresh, ran_out(fresh, PEC.NEIGHBOR_LIST_OVERFLOW), 1)
+    assert full.idx.shape[1] == k + 8  # the positions' own K was the full one: 8 above it
+    again = s.grow(jnp.asarray(pos), full, ran_out(full, PEC.NEIGHBOR_LIST_OVERFLOW), 2)
+    assert again.idx.shape[1] == k + 16  # the redone chunk ran out again: 8 above that list
+    cells = s.grow(jnp.asarray(pos), fresh, ran_out(fresh, PEC.CELL_LIST_OVERFLOW), 1)
+    assert cells.cell_list_capacity == fresh.cell_list_capacity + 8
+    assert cells.idx.shape[1] == k  # K was enough: not grown with the cells
+    for grown in (grown, full, again, cells):
+        assert not overflowed(grown)
+        assert _pairs(grown, len(pos)) == brute_force_pairs(pos, 0.05)
+
+
 def test_rebuild_in_the_step_is_jax_mds_list_element_for_element():
     """update() builds the list itself from jax-md's cell list (faster): after the particles
     move past the skin it must hold exactly what jax-md's own build holds, in the same slots,
