@@ -248,8 +248,12 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
             # K and the cell list were enough
             member = lambda tree: jax.tree.map(lambda a: jnp.asarray(a[worst]),  # noqa: E731
                                                to_host(tree))
+            full = member(new_nbrs)  # with what ran out in any member
+            code = np.bitwise_or.reduce(np.asarray(rep["overflow"]).ravel())
+            full = dataclasses.replace(full, error=dataclasses.replace(
+                full.error, code=jnp.asarray(code, full.error.code.dtype)))
             shared = search.grow(jnp.asarray(to_host(states.position)[worst]), member(nbrs),
-                                 member(new_nbrs), attempt)
+                                 full, attempt)
             nbrs = shard(_stack(shared, n_pad), mesh)
             if k == 1:
                 states = prime(states0, params, nbrs)
