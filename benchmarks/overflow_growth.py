@@ -13,7 +13,6 @@ Then `rounds` alternated rounds of the frames on each. Prints each list, the med
 median of the per-round ratios (JSON and Markdown). Asserts nothing.
 """
 import argparse
-import dataclasses
 import json
 
 import jax
@@ -48,10 +47,9 @@ def main():
     if neighbors.sublists_only(full.did_buffer_overflow):
         print(json.dumps(dict(case=a.case, overflow_frame=k, sublists_only=True)))
         return  # only sub-lists ran out: grow keeps K, as before
-    lists = {"grow": search.grow(state.position, nbrs, full, 1),
+    lists = {"grow": search.grow(state.position, nbrs, full.did_buffer_overflow, 1),
              # the rule before: jax-md's sizes + 8 whatever ran out, never under the full K
-             "before": search.allocate(state.position, extra_capacity=8,
-                                       grow_from=dataclasses.replace(full, error=nbrs.error))}
+             "before": search.allocate(state.position, extra_capacity=8, grow_from=nbrs)}
 
     def frames(nb):
         def run():

@@ -244,16 +244,11 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
             if attempt > rollout.MAX_REALLOCATIONS:
                 raise rollout.overflow_stop(scene, k, shared, attempt - 1, member=worst)
             # one member's list for all (each rebuilds from it where it has moved past the skin),
-            # grown as a single run grows its own (NeighborSearch.grow): only the sub-lists when
-            # K and the cell list were enough
-            member = lambda tree: jax.tree.map(lambda a: jnp.asarray(a[worst]),  # noqa: E731
-                                               to_host(tree))
-            full = member(new_nbrs)  # with what ran out in any member
-            code = np.bitwise_or.reduce(np.asarray(rep["overflow"]).ravel())
-            full = dataclasses.replace(full, error=dataclasses.replace(
-                full.error, code=jnp.asarray(code, full.error.code.dtype)))
-            shared = search.grow(jnp.asarray(to_host(states.position)[worst]), member(nbrs),
-                                 full, attempt)
+            # grown as a single run grows its own (NeighborSearch.grow), from what ran out in any
+            # member: only the sub-lists when K and the cell list were enough
+            shared = search.grow(jnp.asarray(to_host(states.position)[worst]),
+                                 jax.tree.map(lambda a: jnp.asarray(a[worst]), to_host(nbrs)),
+                                 rep["overflow"], attempt)
             nbrs = shard(_stack(shared, n_pad), mesh)
             if k == 1:
                 states = prime(states0, params, nbrs)

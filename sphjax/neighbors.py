@@ -221,20 +221,24 @@ class NeighborSearch:
         seen before then have the same static fields, and reuse its compiled programs."""
         return _cell_list_fns(tuple(self.box), self.reach, self.capacity_multiplier)
 
-    def grow(self, position, nbrs, overflowed, attempt: int):
+    def grow(self, position, nbrs, code, attempt: int):
         """The list to redo a chunk with: nbrs was the chunk's list (of `position`, its start),
-        overflowed the list it ended with. The list is reallocated with jax-md's sizes of
-        `position` (capacity_multiplier x the fullest cell, x the most neighbours), and what ran
-        out at least 8 above the full list's (K, the cells' capacity: `allocate` with
-        grow_from), 8 more per further attempt; its sub-lists are sized as at any allocation.
-        (Adding 8 slots to jax-md's K and cells whatever ran out, and 16 x 8 rows and 8 slots to
-        the sub-lists, grew the lab case's list from 32 to 48 slots and its wall rows to 832 x
-        28 in its default run, every later step paying for it.) When only a sub-list ran out,
-        nbrs is kept (its K and its cell list) and only its sub-lists are rebuilt, with twice
-        the rows and 4 more slots."""
-        if sublists_only(overflowed.did_buffer_overflow):
-            return self.grow_sublists(nbrs, overflowed)
-        return self.allocate(position, extra_capacity=8 * (attempt - 1), grow_from=overflowed)
+        code what ran out (the overflow bits of the list it ended with,
+        `Neighbors.did_buffer_overflow`; a batch's codes, of any shape, taken together). The list
+        is reallocated with jax-md's sizes of `position` (capacity_multiplier x the fullest cell,
+        x the most neighbours), and what ran out at least 8 above nbrs's (K, the cells'
+        capacity: `allocate` with grow_from), 8 more per further attempt; its sub-lists are
+        sized as at any allocation. (Adding 8 slots to jax-md's K and cells whatever ran out,
+        and 16 x 8 rows and 8 slots to the sub-lists, grew the lab case's list from 32 to 48
+        slots and its wall rows to 832 x 28 in its default run, every later step paying for
+        it.) When only a sub-list ran out, nbrs is kept (its K and its cell list) and only its
+        sub-lists are rebuilt, with twice the rows and 4 more slots."""
+        code = int(np.bitwise_or.reduce(np.asarray(code, np.int64).ravel()))
+        if sublists_only(code):
+            return self.grow_sublists(nbrs)
+        full = dataclasses.replace(nbrs, error=partition.PartitionError(
+            jnp.asarray(code, jnp.uint8)))  # nbrs, with what ran out
+        return self.allocate(position, extra_capacity=8 * (attempt - 1), grow_from=full)
 
     def grow_sublists(self, nbrs, outgrow=None):
         """nbrs (its K, its cell list) with its sub-lists rebuilt on the host from its own idx,

@@ -237,7 +237,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
                 stop = overflow_stop(scene, k, new_nbrs, attempt - 1)
                 stop.exclusions = list(exclusions)  # kept in run.h5 as at any stop
                 raise stop
-            nbrs = search.grow(state.position, nbrs, new_nbrs, attempt)
+            nbrs = search.grow(state.position, nbrs, new_nbrs.did_buffer_overflow, attempt)
             if k == 1:  # the first chunk's rates at t = 0 came from the overflowed list too
                 state = prime(state0, params, nbrs)
             n_realloc += 1

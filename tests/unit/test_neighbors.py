@@ -55,21 +55,17 @@ def test_what_ran_out_grows_by_at_least_8_and_nothing_else_grows_with_it():
     s = NeighborSearch(origin=(-0.1, -0.1), box=(1.2, 0.8), cutoff=0.04, skin=0.01, n_fluid=nf)
     fresh = s.allocate(jnp.asarray(pos))
     k = fresh.idx.shape[1]
-
-    def ran_out(nbrs, bit):
-        return dataclasses.replace(nbrs, error=nbrs.error.update(bit, True))
-
     tight = dataclasses.replace(fresh, idx=fresh.idx[:, :k - 16])  # a list 16 slots short
-    grown = s.grow(jnp.asarray(pos), tight, ran_out(tight, PEC.NEIGHBOR_LIST_OVERFLOW), 1)
+    grown = s.grow(jnp.asarray(pos), tight, PEC.NEIGHBOR_LIST_OVERFLOW, 1)
     assert grown.idx.shape == fresh.idx.shape  # jax-md's K here, not K + 8
     for name in neighbors.SUBLISTS:
         assert getattr(grown, name).shape == getattr(fresh, name).shape, name
     np.testing.assert_array_equal(np.asarray(grown.idx), np.asarray(fresh.idx))
-    full = s.grow(jnp.asarray(pos), fresh, ran_out(fresh, PEC.NEIGHBOR_LIST_OVERFLOW), 1)
+    full = s.grow(jnp.asarray(pos), fresh, PEC.NEIGHBOR_LIST_OVERFLOW, 1)
     assert full.idx.shape[1] == k + 8  # the positions' own K was the full one: 8 above it
-    again = s.grow(jnp.asarray(pos), full, ran_out(full, PEC.NEIGHBOR_LIST_OVERFLOW), 2)
+    again = s.grow(jnp.asarray(pos), full, PEC.NEIGHBOR_LIST_OVERFLOW, 2)
     assert again.idx.shape[1] == k + 16  # the redone chunk ran out again: 8 above that list
-    cells = s.grow(jnp.asarray(pos), fresh, ran_out(fresh, PEC.CELL_LIST_OVERFLOW), 1)
+    cells = s.grow(jnp.asarray(pos), fresh, PEC.CELL_LIST_OVERFLOW, 1)
     assert cells.cell_list_capacity == fresh.cell_list_capacity + 8
     assert cells.idx.shape[1] == k  # K was enough: not grown with the cells
     for grown in (grown, full, again, cells):
@@ -168,7 +164,7 @@ def test_a_sublist_overflow_grows_the_sublists_and_keeps_k():
     layer = np.concatenate([wide, walls])
     spread = jax.jit(s.update)(jnp.asarray(layer), nbrs)
     assert overflowed(spread) and sublists_only(spread.did_buffer_overflow)
-    grown = s.grow(jnp.asarray(layer), nbrs, spread, 1)
+    grown = s.grow(jnp.asarray(layer), nbrs, spread.did_buffer_overflow, 1)
     assert grown.idx.shape == nbrs.idx.shape and grown.cell_list_capacity == nbrs.cell_list_capacity
     assert grown.wall_idx.shape[0] >= 2 * nbrs.wall_idx.shape[0]
     again = jax.jit(s.update)(jnp.asarray(layer), grown)
