@@ -9,18 +9,17 @@ that the host loop (rollout.py) checks after every chunk, then reallocates and r
 Positions are shifted by `origin` before they reach jax-md so the cell-list box
 (tank + one support radius of margin on every side) starts at 0.
 
-The rebuild inside the step (`update`) keeps jax-md's cell list (its space partitioning: its
-cells, their hash and each particle's slot, filled here with a faster sort, `_cell_ids`) and
-builds the Dense list from it here (`_rebuild`): the candidates of the 3 x 3 cells around each
-particle, one distance test each, and a compaction straight into the K slots, in jax-md's own
-candidate order, so the list is the same as jax-md's, element for element (tested). jax-md's
-Dense build tests every distance twice and compacts into 9 x cell-capacity columns before it
-slices K of them; measured 2.8x faster here (0.56 against 1.55 us per particle on the dam break,
-`benchmarks/profile_step.py`). Allocation (host side) sizes the cells and K by jax-md's rules and
-builds the list with the same rebuild, compiled: jax-md's list element for element (tested) in
-0.4-0.9 s instead of 2.3-3 s at each new particle count, and with one set of jax-md's cell-list
-functions per search geometry, so a list allocated again at a shape seen before has the same
-static fields and reuses the programs compiled for it (jax-md makes new ones at every allocate).
+The rebuild inside the step (`update`, `_rebuild`) keeps jax-md's cell list (its space
+partitioning: its cells, their hash and each particle's slot) and builds the Dense list from it
+(`cells.dense_list`: the candidates of the 3 x 3 cells around each particle, one distance test
+each, compacted straight into the K slots in jax-md's own candidate order), the same list as
+jax-md's element for element (tested), 2.8x faster than jax-md's Dense build (0.56 against 1.55
+us per particle on the dam break, `benchmarks/profile_step.py`). Allocation (host side) sizes the
+cells and K by jax-md's rules and builds the list with the same rebuild, compiled: jax-md's list
+element for element (tested) in 0.4-0.9 s instead of 2.3-3 s at each new particle count, and with
+one set of jax-md's cell-list functions per search geometry, so a list allocated again at a shape
+seen before has the same static fields and reuses the programs compiled for it (jax-md makes new
+ones at every allocate).
 
 With `n_fluid` set, each build also lists the wall rows (`Neighbors.wall_rows`): the fluid rows
 that hold a boundary neighbour, 6-15 % of them in a dam break. The wall terms (repulsion, the
@@ -36,33 +35,15 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import importlib.util
-import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def _import_partitioning():
-    """jax-md's `dataclasses`, `partition` and `space` without running its package `__init__`,
-    which imports the whole of jax-md (its rigid bodies, energies, neural networks: flax, e3nn)
-    and computes at import: 8-11 s and ~120 small compilations at every start of a process (a
-    run, a notebook kernel, each process of an ensemble), against 0.1 s for these three.
-    The package module stands in only while they load; a later `import jax_md` runs the whole
-    package as usual and finds these same submodules."""
-    stand_in = "jax_md" not in sys.modules  # else: already imported (by the user), use it
-    if stand_in:
-        sys.modules["jax_md"] = importlib.util.module_from_spec(importlib.util.find_spec("jax_md"))
-    try:
-        from jax_md import dataclasses, partition, space
-    finally:
-        if stand_in:
-            del sys.modules["jax_md"]
-    return dataclasses, partition, space
+from . import cells
+from .jaxmd import jax_md_dataclasses, partition, space
 
 
-jax_md_dataclasses, partition, space = _import_partitioning()
 PEC = partition.PartitionErrorCode
 
 
@@ -102,7 +83,6 @@ class Neighbors(partition.NeighborList):
                                   | SUBLIST_OVERFLOW)
 
 
-PACKED_SORT_LIMIT = 2**31  # cells x particles below this: the cell fill sorts one int32 key
 SUBLISTS = ("wall_rows", "wall_idx", "wet_rows", "wet_idx")  # Neighbors' fields beyond jax-md's
 SUBLIST_HEADROOM = 1.5  # x the rows of a sub-list at allocation, + 64, + 16 per extra slot asked
 SUBLIST_MAX_SHARE = 0.4  # no sub-lists when the wall rows' room exceeds this share of the fluid
@@ -180,17 +160,17 @@ class NeighborSearch:
         rules (partition.cell_list and neighbor_list's allocate: a cell capacity of
         capacity_multiplier x the fullest cell, K = capacity_multiplier x the most neighbours,
         both + the extra capacity asked for, K capped at the candidates and at N - 1) applied on
-        the host, and the list built by the step's own rebuild (`_dense_list`), compiled. jax-md
-        allocates op by op, twice here (the second time to round K up): 2.3-3 s at every new
+        the host, and the list built by the step's own rebuild (`cells.dense_list`), compiled.
+        jax-md allocates op by op, twice here (the second time to round K up): 2.3-3 s at every new
         particle count, most of it compiling its small operations (BENCHMARKS "Allocation")."""
         n, mult = r.shape[0], self.capacity_multiplier
         reach2, cell_size = self.reach ** 2, self.reach  # (jax-md's cells are the reach wide)
         # jax-md's _estimate_cell_capacity counts the fullest cell on the grid of the cells'
         # actual size taken as the least size again (float32 can make it one cell coarser)
-        actual = _cell_geometry(self.box, cell_size)[0]
-        fill = np.bincount(_cell_hashes_host(np.asarray(r), self.box, actual)).max()
+        actual = cells.cell_geometry(self.box, cell_size)[0]
+        fill = np.bincount(cells.cell_hashes_host(np.asarray(r), self.box, actual)).max()
         cap = int(fill * mult)
-        occupancy = int(_occupancy(r, tuple(self.box), cell_size, reach2, cap))
+        occupancy = int(cells.occupancy(r, tuple(self.box), cell_size, reach2, cap))
         real = np.float64 if jax.config.jax_enable_x64 else np.float32  # jnp's, as jax-md has it
 
         def k_of(cap, extra):  # neighbor_list's allocate (Dense, self masked)
@@ -202,8 +182,8 @@ class NeighborSearch:
             cap, k = cap + (want - k), k_of(cap + (want - k), want - k)
         if grow_from is not None and int(grow_from.error.code) & PEC.CELL_LIST_OVERFLOW:
             cap = max(cap, grow_from.cell_list_capacity + 8)  # a full cell list: 8 above it
-        idx, cell_over, row_over = _dense_list_jit(r, tuple(self.box), cell_size, reach2, k,
-                                                   cap)
+        idx, cell_over, row_over = cells.dense_list_jit(r, tuple(self.box), cell_size, reach2,
+                                                        k, cap)
         code = (PEC.CELL_LIST_OVERFLOW * bool(cell_over)
                 | PEC.NEIGHBOR_LIST_OVERFLOW * bool(row_over))
         err = partition.PartitionError(jnp.asarray(code, jnp.uint8))
@@ -219,7 +199,7 @@ class NeighborSearch:
         """jax-md's cell-list functions of this search (None when the box is under 3 cells a
         side: jax-md then lists all pairs), one per geometry: lists allocated again at a shape
         seen before then have the same static fields, and reuse its compiled programs."""
-        return _cell_list_fns(tuple(self.box), self.reach, self.capacity_multiplier)
+        return cells.cell_list_fns(tuple(self.box), self.reach, self.capacity_multiplier)
 
     def grow(self, position, nbrs, code, attempt: int):
         """The list to redo a chunk with: nbrs was the chunk's list (of `position`, its start),
@@ -320,109 +300,14 @@ class NeighborSearch:
                 plain, reference_position=r + 2.0 * self.cutoff).update(r)))
 
     def _rebuild(self, r, nbrs):
-        """The Dense list of positions r (shifted) at the list's capacity (`_dense_list`), with
-        the list's overflow bits set as jax-md sets them."""
-        idx, cell_over, row_over = _dense_list(r, self.box, nbrs.cell_size, self.reach ** 2,
-                                               nbrs.idx.shape[1], nbrs.cell_list_capacity)
+        """The Dense list of positions r (shifted) at the list's capacity (`cells.dense_list`),
+        with the list's overflow bits set as jax-md sets them."""
+        idx, cell_over, row_over = cells.dense_list(r, self.box, nbrs.cell_size,
+                                                    self.reach ** 2, nbrs.idx.shape[1],
+                                                    nbrs.cell_list_capacity)
         err = nbrs.error.update(PEC.CELL_LIST_OVERFLOW, cell_over)
         err = err.update(PEC.NEIGHBOR_LIST_OVERFLOW, row_over)
         return dataclasses.replace(nbrs, idx=idx, reference_position=r, error=err)
-
-
-@functools.lru_cache(maxsize=32)
-def _cell_list_fns(box, cell_size, capacity_multiplier):
-    if not np.all(np.float32(cell_size) < np.asarray(box, np.float32) / np.float32(3.0)):
-        return None  # (jax-md's test, in its float32)
-    return partition.cell_list(jnp.asarray(box, jnp.float32), cell_size, capacity_multiplier)
-
-
-def _dense_list(r, box, cell_size, reach2, k: int, cap: int):
-    """The Dense list (N, K) of positions r (shifted) from jax-md's cell list (`_cell_ids`) of
-    capacity cap: the candidates of the 3 x 3 cells around each particle in jax-md's order, one
-    distance test each (closer than sqrt(reach2), not itself), compacted into the K slots.
-    Returns it with whether a cell held more than cap and whether a particle had more than K
-    neighbours (its extra neighbours are then dropped)."""
-    n = r.shape[0]
-    cand, keep, cell_overflow = _candidates(r, box, cell_size, reach2, cap)
-    count = _running_count(keep)  # (n, 9 cap): slot + 1 of each kept candidate
-    slot = jnp.where(keep, jnp.minimum(count - 1, k), k)  # k: a dump column, cut below
-    dest = (jnp.arange(n, dtype=jnp.int32)[:, None] * (k + 1) + slot).reshape(-1)
-    idx = jnp.full((n * (k + 1),), n, cand.dtype).at[dest].set(cand.reshape(-1))
-    return idx.reshape(n, k + 1)[:, :k], cell_overflow, jnp.max(count[:, -1]) > k
-
-
-def _candidates(r, box, cell_size, reach2, cap: int):
-    """(n, 9 cap) candidate ids of each particle (N where a cell slot is empty), which of them
-    are neighbours, and the cell list's overflow bit."""
-    n = r.shape[0]
-    ids, own_cell, (nx, ny), cell_overflow = _cell_ids(r, box, cell_size, cap)
-    cell = own_cell[:, None, :] + partition._neighboring_cells_arr(2)[None]
-    cell = jnp.mod(cell, jnp.array([nx, ny], jnp.int32))
-    flat = (cell[..., 0] + cell[..., 1] * nx).reshape(-1)  # jax-md's cell hash
-    cand = ids[flat].reshape(n, 9 * cap)
-    # The candidates' positions read by their ids, not from the cell list's position
-    # buffer (the same numbers): XLA fuses either gather into the distance test, and the
-    # buffer's, through the 3 x 3 cells' indices, cost 1.6x as much (BENCHMARKS "Where a
-    # step's time goes").
-    at = jnp.minimum(cand, n - 1)
-    d2 = (r[:, None, 0] - r[:, 0][at]) ** 2 + (r[:, None, 1] - r[:, 1][at]) ** 2
-    keep = (d2 < reach2) & (cand < n) & (cand != jnp.arange(n, dtype=cand.dtype)[:, None])
-    return cand, keep, cell_overflow
-
-
-@functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
-def _occupancy(r, box, cell_size, reach2, cap: int):
-    """The most neighbours any particle has (an allocation's K before its headroom)."""
-    return jnp.max(jnp.sum(_candidates(r, box, cell_size, reach2, cap)[1], axis=1))
-
-
-_dense_list_jit = jax.jit(_dense_list, static_argnums=(1, 2, 3, 4, 5))
-
-
-def _cell_geometry(box, min_cell_size):
-    """jax-md's cells (partition._cell_dimensions): their size (1, 2), the cells per side (1, 2)
-    int32, their number, and the hash's multipliers (1, 2) int32 (numpy)."""
-    box = np.reshape(np.asarray(box, np.float32), (1, -1))  # as jax-md holds it (float32, also
-    # with x64: partition.neighbor_list)
-    _, cell_size, per_side, cells = partition._cell_dimensions(2, box, min_cell_size)
-    mult = np.array([[1, per_side.ravel()[0]]], np.int32)  # partition._compute_hash_constants
-    return np.asarray(cell_size), np.asarray(per_side), cells, mult
-
-
-def _cell_hashes_host(r, box, min_cell_size):
-    """The cell hash of each particle, `_cell_ids`' in numpy (the same float division and
-    truncation): for an allocation's cell capacity, nothing compiled."""
-    cell_size, per_side, _, mult = _cell_geometry(box, min_cell_size)
-    with np.errstate(invalid="ignore"):  # a non-finite position: some cell, as in jax-md
-        index = np.mod((r / cell_size).astype(np.int32), per_side)  # jnp's promotion
-    return np.sum(index * mult, axis=1, dtype=np.int32)
-
-
-def _cell_ids(r, box, min_cell_size, capacity: int):
-    """jax-md's cell list of positions r, its ids only: (cells, capacity) particle ids (N in empty
-    places), each particle's cell (N, 2), the cells per side (nx, ny) and whether a cell holds more
-    than `capacity`. The cells, their hash and the slot of each particle are jax-md's
-    (`partition.cell_list`: particles sorted by cell hash, stably, and particle i of the sorted
-    order in slot i mod capacity of its cell), so the ids are the same element for element
-    (tested); the sort differs: jax-md's stable argsort of the hashes is a sort of (hash, index)
-    pairs through a comparator, here the pairs are packed into one int32 key (hash N + index), whose
-    sort is 7x faster on the CPU (0.11 against 0.81 ms for 6,208 particles), where they fit."""
-    n = r.shape[0]
-    cell_size, per_side, cells, mult = _cell_geometry(box, min_cell_size)
-    index = jnp.mod(jnp.array(r / cell_size, dtype=jnp.int32), per_side)
-    hashes = jnp.sum(index * mult, axis=1, dtype=jnp.int32)
-    if cells * n < PACKED_SORT_LIMIT:
-        key = jax.lax.sort(hashes * n + jnp.arange(n, dtype=jnp.int32))
-        sorted_id, sorted_hash = key % n, key // n
-    else:  # no room in an int32 key: jax-md's sort
-        sorted_id = jnp.argsort(hashes).astype(jnp.int32)
-        sorted_hash = hashes[sorted_id]
-    slot = sorted_hash * capacity + jnp.arange(n, dtype=jnp.int32) % capacity
-    ids = jnp.full((cells * capacity,), n, jnp.int32).at[slot].set(sorted_id)
-    # a cell holds more than `capacity` exactly when a run of equal hashes is longer
-    over = jnp.any(sorted_hash[capacity:] == sorted_hash[:-capacity]) if n > capacity else False
-    nx, ny = (int(c) for c in np.ravel(per_side))
-    return ids.reshape(cells, capacity), index, (nx, ny), over
 
 
 def without_sublists(nbrs):
@@ -442,7 +327,7 @@ def _sublist(idx, lo: int, hi: int, other, width: int, slots: int):
         jnp.arange(lo, hi, dtype=jnp.int32))[:width]
     j = idx[jnp.minimum(rows, n - 1)]  # (width, K), compacted to the other kind
     keep = other(j) & (rows < n)[:, None]
-    slot = _running_count(keep)
+    slot = cells.running_count(keep)
     col = jnp.where(keep, jnp.minimum(slot - 1, slots), slots)
     dest = (jnp.arange(width, dtype=jnp.int32)[:, None] * (slots + 1) + col).reshape(-1)
     cols = jnp.full((width * (slots + 1),), n, j.dtype).at[dest].set(j.reshape(-1))
@@ -471,25 +356,6 @@ def _sublist_host(idx, lo, hi, other, width, slots):
 def _base_fields(nbrs) -> dict:
     """The fields of jax-md's NeighborList of nbrs (a NeighborList or a Neighbors)."""
     return {f.name: getattr(nbrs, f.name) for f in dataclasses.fields(partition.NeighborList)}
-
-
-def _running_count(mask):
-    """Cumulative sum of a (n, m) bool along its rows, as int32. Each row is packed into 32-bit
-    words; a column's count is the set bits of the words before its own (their population
-    counts, summed) plus those of its own word up to it: two elementwise passes, exact. Alone,
-    on (5000, 171) candidates: a scan over the m columns took 4.2x as long, XLA's CPU cumsum
-    4.5x; the whole rebuild 0.88-0.96 of its time with the scan (BENCHMARKS "Where a step's
-    time goes")."""
-    n, m = mask.shape
-    w = -(-m // 32)
-    bits = jnp.pad(mask, ((0, 0), (0, 32 * w - m))).reshape(n, w, 32).astype(jnp.uint32)
-    shift = jnp.arange(32, dtype=jnp.uint32)[None, None, :]
-    words = jnp.sum(bits << shift, axis=2, dtype=jnp.uint32)  # distinct bits: the sum is an or
-    ones = jax.lax.population_count(words).astype(jnp.int32)
-    before = jnp.cumsum(ones, axis=1) - ones  # set bits in the row's earlier words
-    upto = words[:, :, None] & ((jnp.uint32(2) << shift) - jnp.uint32(1))  # bits 0..b of the word
-    count = before[:, :, None] + jax.lax.population_count(upto).astype(jnp.int32)
-    return count.reshape(n, 32 * w)[:, :m]
 
 
 def describe(nbrs) -> str:

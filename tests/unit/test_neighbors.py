@@ -5,8 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sphjax import neighbors
-from sphjax.neighbors import NeighborSearch, _running_count, brute_force_pairs, overflowed
+from sphjax import cells, neighbors
+from sphjax.cells import running_count
+from sphjax.neighbors import NeighborSearch, brute_force_pairs, overflowed
 
 
 def _pairs(nbrs, n):
@@ -223,19 +224,19 @@ def test_sphjax_imports_only_jax_mds_partitioning_and_a_later_import_gets_all_of
 
 
 def test_running_count_is_the_rows_cumulative_sum():
-    """The rebuild's compaction counts kept candidates with 32-bit words (neighbors._running_count):
+    """The rebuild's compaction counts kept candidates with 32-bit words (cells.running_count):
     exactly numpy's cumsum, for rows shorter than, equal to and longer than one word."""
     rng = np.random.default_rng(3)
     for n, m, p in [(50, 171, 0.17), (7, 32, 0.5), (3, 1, 0.5), (4, 33, 0.9), (5, 64, 1.0),
                     (5, 100, 0.0)]:
         mask = rng.random((n, m)) < p
-        out = np.asarray(jax.jit(_running_count)(jnp.asarray(mask)))
+        out = np.asarray(jax.jit(running_count)(jnp.asarray(mask)))
         assert out.dtype == np.int32
         np.testing.assert_array_equal(out, np.cumsum(mask, axis=1))
 
 
 def test_cell_fill_is_jax_mds_cell_list_element_for_element(monkeypatch):
-    """The rebuild's cell fill (`_cell_ids`: one packed int32 key sorted, or jax-md's argsort
+    """The rebuild's cell fill (`cells.cell_ids`: one packed int32 key sorted, or jax-md's argsort
     where the key would not fit) puts every particle in jax-md's cell and slot, and sees a cell
     that holds more than its capacity as jax-md does."""
     rng = np.random.default_rng(3)
@@ -244,14 +245,14 @@ def test_cell_fill_is_jax_mds_cell_list_element_for_element(monkeypatch):
     nbrs = s.allocate(jnp.asarray(pos))
     crowded = pos.copy()
     crowded[:60] = 0.5 + 0.01 * rng.uniform(size=(60, 2))  # 60 in one cell
-    for limit in (neighbors.PACKED_SORT_LIMIT, 0):  # 0: the fallback, jax-md's sort
-        monkeypatch.setattr(neighbors, "PACKED_SORT_LIMIT", limit)
+    for limit in (cells.PACKED_SORT_LIMIT, 0):  # 0: the fallback, jax-md's sort
+        monkeypatch.setattr(cells, "PACKED_SORT_LIMIT", limit)
         for p, full in ((pos, False), (crowded, True)):
             r = s._shift(jnp.asarray(p))
             cap = nbrs.cell_list_capacity
             with jax.numpy_rank_promotion("allow"):  # jax-md's hash broadcasts implicitly
                 theirs = nbrs.cell_list_fn.update(r, cap)
-            ids, cell, (nx, ny), over = neighbors._cell_ids(r, s.box, nbrs.cell_size, cap)
+            ids, cell, (nx, ny), over = cells.cell_ids(r, s.box, nbrs.cell_size, cap)
             assert bool(over) == full == bool(theirs.did_buffer_overflow)
             np.testing.assert_array_equal(np.asarray(cell), np.asarray(theirs.particle_cell_id))
             assert (ny, nx, cap) == theirs.id_buffer.shape[:3]
