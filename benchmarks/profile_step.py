@@ -109,7 +109,8 @@ def main():
     rest = state.position[nf:]
     def geom(c):
         pr = pairs.build(jnp.concatenate([c, rest]), state.velocity, nbrs.idx, n_fluid=nf, h=scene.h)
-        return c + 1e-12 * jnp.stack([jnp.sum(pr.f * pr.rx, 1), jnp.sum(pr.f * pr.ry, 1)], -1)
+        f = pr.f_over_r
+        return c + 1e-12 * jnp.stack([jnp.sum(f * pr.rx, 1), jnp.sum(f * pr.ry, 1)], -1)
     f = jax.jit(lambda p: jax.lax.scan(lambda c, k: (geom(c), None), p, jnp.arange(S))[0])
     add("pair geometry alone", time_call(f, state.position[:nf])[1])
 
