@@ -31,7 +31,9 @@ def per_frame(reading, *frames, **fixed):
     vmapped)."""
     import jax
 
-    return np.asarray(jax.jit(jax.vmap(lambda *f: reading(*f, **fixed)))(*frames))
+    from .compile_options import jit
+
+    return np.asarray(jit(jax.vmap(lambda *f: reading(*f, **fixed)))(*frames))
 
 
 def _frame_at(run, t):
