@@ -5,7 +5,6 @@ import time
 
 import jax
 import numpy as np
-from sphjax.compile_options import jit
 
 
 def time_call(f, *args, repeats: int = 3, result: bool = False):
@@ -41,7 +40,7 @@ def gradient_on_one_device(fit):
     import jax.numpy as jnp
 
     cost = lambda z: fit._cost_aux(z, fit.data, tangent=True)[0]  # noqa: E731
-    return jit(lambda z: jax.vmap(lambda v: jax.jvp(cost, (z,), (v,)))(
+    return jax.jit(lambda z: jax.vmap(lambda v: jax.jvp(cost, (z,), (v,)))(
         jnp.eye(z.shape[0], dtype=z.dtype)))
 
 
@@ -56,7 +55,7 @@ def compiled_chunk(scene, particles, params, steps: int):
     state = rollout.initial_state(scene, particles)
     nbrs = neighbor_search(scene).allocate(state.position)
     state = step.prime(state, params, nbrs)
-    run = jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, steps)[0])
+    run = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, steps)[0])
     jax.block_until_ready(run(state, params, nbrs))   # compiles
     return (lambda: run(state, params, nbrs)), nbrs
 

@@ -21,7 +21,6 @@ from calibrate import jacobian
 from calibrate.fit import Fit
 from calibrate.twin import synthetic
 from sphjax import case, ensemble, rollout
-from sphjax.compile_options import jit
 from sphjax.step import make_step, neighbor_search
 
 
@@ -33,11 +32,11 @@ def ensemble_chunk(dp, t_end, members):
     nb0 = neighbor_search(scene).allocate(state0.position)
     stack = lambda t: jax.tree.map(lambda x: jnp.stack([x] * members), t)  # noqa: E731
     step = make_step(scene, particles, axis_name=ensemble.MEMBERS)
-    prime = jit(jax.vmap(functools.partial(step.prime, fresh=True), axis_name=ensemble.MEMBERS))
+    prime = jax.jit(jax.vmap(functools.partial(step.prime, fresh=True), axis_name=ensemble.MEMBERS))
     nbrs = stack(nb0)
     states = prime(stack(state0), params, nbrs)
 
-    @jit
+    @jax.jit
     def chunk(states, ps, nbrs):
         one = lambda s, p, nb: rollout.scan_steps(step, s, p, nb, scene.steps_per_frame)[0]  # noqa: E731
         return jax.vmap(one, axis_name=ensemble.MEMBERS)(states, ps, nbrs)
@@ -45,7 +44,7 @@ def ensemble_chunk(dp, t_end, members):
     single = make_step(scene, particles)
     p0 = jax.tree.map(lambda a: a[0], params)
     s0 = single.prime(state0, p0, nb0, fresh=True)
-    one_run = jit(lambda s, p, nb: rollout.scan_steps(single, s, p, nb, scene.steps_per_frame)[0])
+    one_run = jax.jit(lambda s, p, nb: rollout.scan_steps(single, s, p, nb, scene.steps_per_frame)[0])
     return (lambda: chunk(states, params, nbrs)), (lambda: one_run(s0, p0, nb0))
 
 

@@ -25,7 +25,6 @@ import traceback
 import jax
 import numpy as np
 from _common import emit, print_rows, time_call
-from sphjax.compile_options import jit
 
 COLUMN_AREA = 2.0  # m^2, the dam_break case's water column
 HOST_SYNC = ("callback", "outfeed", "infeed", "debug_print")  # primitives that stop the device
@@ -76,7 +75,7 @@ def forward(n: float, steps: int) -> dict:
     state = rollout.initial_state(scene, particles)
     nbrs = neighbor_search(scene).allocate(state.position)
     # a one-evaluation scheme's first rates, compiled (eagerly, a GPU compiles op by op)
-    state = jit(step.prime, static_argnames="fresh")(state, params, nbrs, fresh=True)
+    state = jax.jit(step.prime, static_argnames="fresh")(state, params, nbrs, fresh=True)
     chunk = rollout.make_chunk(step, steps)
     syncs = host_syncs(chunk, state, params, nbrs)
     if syncs:

@@ -25,7 +25,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from _common import alternated, gradient_on_one_device
-from sphjax.compile_options import jit
 
 
 def loop_fusions(hlo: str):
@@ -73,13 +72,13 @@ def main():
     obs = synthetic(cfg)
     fit = Fit(cfg, obs, ["sediment.mu_B", "sediment.tau_B"], bounds=[[0.05, 5.0], [5.0, 500.0]])
     z = np.asarray(fit.to_z([0.3, 60.0]))  # from the host: programs over several devices take it
-    fns = dict(forward=jit(lambda z: fit._cost_aux(z, fit.data)[0]),
-               reverse=jit(lambda z: fit._value_and_grad_reverse(z, fit.data)),
-               forward_mode=jit(lambda z: fit._value_and_grad_forward(z, fit.data)))
+    fns = dict(forward=jax.jit(lambda z: fit._cost_aux(z, fit.data)[0]),
+               reverse=jax.jit(lambda z: fit._value_and_grad_reverse(z, fit.data)),
+               forward_mode=jax.jit(lambda z: fit._value_and_grad_forward(z, fit.data)))
     if jax.local_device_count() > 1:
         fns["forward_mode_one_device"] = gradient_on_one_device(fit)
     if a.fusions:
-        fns["one_tangent"] = jit(lambda z: jax.jvp(
+        fns["one_tangent"] = jax.jit(lambda z: jax.jvp(
             lambda z: fit._cost_aux(z, fit.data, tangent=True)[0], (z,), (jnp.ones_like(z),)))
         for k, f in fns.items():
             bodies, roots = loop_fusions(f.lower(z).compile().as_text())

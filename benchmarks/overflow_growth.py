@@ -20,7 +20,6 @@ import numpy as np
 from _common import alternated
 
 from sphjax import case, neighbors, rollout
-from sphjax.compile_options import jit
 from sphjax.step import make_step, neighbor_search
 
 
@@ -36,7 +35,7 @@ def main():
     chunk = rollout.make_chunk(step, scene.steps_per_frame)
     state = rollout.initial_state(scene, particles)
     nbrs = search.allocate(state.position)
-    state = jit(step.prime)(state, params, nbrs)
+    state = jax.jit(step.prime)(state, params, nbrs)
     for k in range(1, scene.n_frames + 1):
         new, full, _, _ = chunk(state, params, nbrs)
         if neighbors.overflowed(full):

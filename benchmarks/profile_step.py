@@ -23,7 +23,6 @@ import jax.numpy as jnp
 from _common import emit, print_rows, time_call
 
 from sphjax import case, pairs, rollout
-from sphjax.compile_options import jit
 from sphjax.neighbors import without_sublists
 from sphjax.step import make_rates, make_step, neighbor_search
 
@@ -43,7 +42,7 @@ def rebuild_rate(scene, particles, params):
     nbrs = search.allocate(state.position)
     state = step.prime(state, params, nbrs)  # a one-evaluation scheme carries its rates
 
-    @jit
+    @jax.jit
     def chunk(st, nb):
         def body(c, _):
             s, n, count = c
@@ -75,7 +74,7 @@ def main():
     if a.from_time > 0:
         step = make_step(scene, particles)
         n = int(round(a.from_time / scene.dt))
-        state, _, _ = jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, n)[0])(
+        state, _, _ = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, n)[0])(
             state, params, nbrs)
         nbrs = search.allocate(state.position)
         state = state.replace(rates=None)  # primed again from this state
@@ -88,7 +87,7 @@ def main():
         emit(row)
 
     step = make_step(scene, particles)
-    run = jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, S)[0])
+    run = jax.jit(lambda s, p, nb: rollout.scan_steps(step, s, p, nb, S)[0])
     add(f"whole step (from t = {a.from_time:g} s)", time_call(run, state, params, nbrs)[1])
 
     y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
@@ -97,7 +96,7 @@ def main():
         rates = make_rates(sc, particles)
         nudge = lambda c, k: jax.tree.map(lambda u, du: u + 1e-12 * du, c,
                                           rates(c, state.time, params, nbrs)[0])
-        f = jit(lambda y: jax.lax.scan(lambda c, k: (nudge(c, k), None), y, jnp.arange(S))[0])
+        f = jax.jit(lambda y: jax.lax.scan(lambda c, k: (nudge(c, k), None), y, jnp.arange(S))[0])
         return time_call(f, y)[1]
 
     add("one rate evaluation, every term", rates_cost(scene))
@@ -112,22 +111,22 @@ def main():
         pr = pairs.build(jnp.concatenate([c, rest]), state.velocity, nbrs.idx, n_fluid=nf, h=scene.h)
         f = pr.f_over_r
         return c + 1e-12 * jnp.stack([jnp.sum(f * pr.rx, 1), jnp.sum(f * pr.ry, 1)], -1)
-    f = jit(lambda p: jax.lax.scan(lambda c, k: (geom(c), None), p, jnp.arange(S))[0])
+    f = jax.jit(lambda p: jax.lax.scan(lambda c, k: (geom(c), None), p, jnp.arange(S))[0])
     add("pair geometry alone", time_call(f, state.position[:nf])[1])
 
     kick = 0.51 * scene.skin  # alternate by more than skin/2: every update rebuilds
-    upd = jit(lambda pos, nb: jax.lax.scan(
+    upd = jax.jit(lambda pos, nb: jax.lax.scan(
         lambda c, k: (search.update(pos + (k % 2) * kick, c), None), nb, jnp.arange(S))[0])
     add("neighbour rebuild (forced)", time_call(upd, state.position, nbrs)[1],
         "sphjax's build from jax-md's cell list (neighbors.py)")
 
-    own = jit(lambda pos, nb: jax.lax.scan(  # jax-md's own Dense build, for comparison
+    own = jax.jit(lambda pos, nb: jax.lax.scan(  # jax-md's own Dense build, for comparison
         lambda c, k: (search.jax_md_rebuild(search._shift(pos + (k % 2) * kick), c), None), nb,
         jnp.arange(S))[0])
     plain = without_sublists(nbrs)  # it builds no sub-lists
     add("  ... jax-md's own Dense build (forced)", time_call(own, state.position, plain)[1],
         "without the sub-lists")
-    chk = jit(lambda pos, nb: jax.lax.scan(
+    chk = jax.jit(lambda pos, nb: jax.lax.scan(
         lambda c, k: (search.update(pos, c), None), nb, jnp.arange(S))[0])
     add("neighbour check, no rebuild", time_call(chk, state.position, nbrs)[1])
 

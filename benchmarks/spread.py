@@ -18,7 +18,6 @@ import json
 import jax
 import numpy as np
 from _common import alternated, gradient_on_one_device
-from sphjax.compile_options import jit
 
 SETUPS = dict(
     lab=dict(case="lab_gate", sets=["dp=0.02", "t_end=0.2"],
@@ -75,11 +74,11 @@ def main():
     zs = jacobian.stencil(z)
     one = lambda z: fit._residuals(z, fit.data, step=fit.model.step_batched)  # noqa: E731
     fns = dict(
-        forward=(jit(lambda z: fit._cost_aux(z, fit.data)[0]), z),
+        forward=(jax.jit(lambda z: fit._cost_aux(z, fit.data)[0]), z),
         gradient_spread=(lambda z: fit._vg_fn(z, fit.data), z),
         gradient_one_device=(gradient_on_one_device(fit), z),
         batch_spread=(lambda zs: fit._res_batch_fn(zs, fit.data), zs),
-        batch_one_device=(jit(jax.vmap(one, axis_name=MEMBERS)), zs))
+        batch_one_device=(jax.jit(jax.vmap(one, axis_name=MEMBERS)), zs))
     calls = {k: (lambda f=f, x=x: f(x)) for k, (f, x) in fns.items()}
     alternated(calls, 1)  # compiles
     runs = alternated(calls, a.rounds)

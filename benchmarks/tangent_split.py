@@ -32,7 +32,6 @@ import numpy as np
 from _common import alternated
 
 from sphjax import pairs
-from sphjax.compile_options import jit
 from sphjax.physics import rheology
 
 PASSES = {"fluid": 3, "wall": 2}  # make_rates' reduce_slots calls, told apart by their arity
@@ -76,13 +75,13 @@ def main():
     # never traced again. A jitted function would be traced and compiled anew once
     # jax.clear_caches() had dropped its executable, with whatever patch was then in force (the
     # twenty-fifth session's figures of this script timed the cut programs so).
-    calls = {"forward": jit(lambda z: fit._cost_aux(z, fit.data)[0]).lower(z).compile()}
+    calls = {"forward": jax.jit(lambda z: fit._cost_aux(z, fit.data)[0]).lower(z).compile()}
     for name, which in (("tangent", None), ("no fluid-pass tangent", "fluid"),
                         ("no wall-pass tangent", "wall"), ("no rheology tangent", "rheology")):
         pairs.reduce_slots, rheology.velocity_gradient = without_tangent_of(which, *plain)
         jax.clear_caches()  # the rollout's inner jitted functions are traced anew, patched
         try:
-            f = jit(lambda z: one_tangent(z)).lower(z).compile()
+            f = jax.jit(lambda z: one_tangent(z)).lower(z).compile()
         finally:
             pairs.reduce_slots, rheology.velocity_gradient = plain
         tangents[name] = float(jax.block_until_ready(f(z))[1])

@@ -10,7 +10,6 @@ import argparse
 import jax
 import jax.numpy as jnp
 from _common import emit, print_rows, time_call
-from sphjax.compile_options import jit
 
 
 def measure(dp, steps, precision, grad):
@@ -30,7 +29,7 @@ def measure(dp, steps, precision, grad):
                                            checkpoint=grad)
         return observe.kinetic_energy(st.velocity[:nf], mass)
 
-    f = jit(jax.value_and_grad(ek) if grad else ek)
+    f = jax.jit(jax.value_and_grad(ek) if grad else ek)
     x = params.alpha
     first, t = time_call(f, x)
     compile_s = first

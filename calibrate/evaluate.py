@@ -18,7 +18,6 @@ import numpy as np
 
 from sphjax import case, neighbors
 from sphjax.case import CaseError
-from sphjax.compile_options import jit
 from sphjax.ensemble import MEMBERS, PARAM_KEYS
 from sphjax.probes import make_probes
 from sphjax.rollout import describe_bad
@@ -210,14 +209,14 @@ class Evaluations:
 
     # evaluations: each grows the neighbour list and redoes itself on an overflow ------------
     def _compile(self):
-        self._res_fn = jit(self._residuals)
-        self._res_batch_fn = jit(self._residuals_batch)
-        self._jac_ad_fn = jit(self._jacobian_forward)
+        self._res_fn = jax.jit(self._residuals)
+        self._res_batch_fn = jax.jit(self._residuals_batch)
+        self._jac_ad_fn = jax.jit(self._jacobian_forward)
         tangent = functools.partial(self._residuals, tangent=True)
-        self._jvp_fn = jit(lambda z, v, data: jax.jvp(lambda z: tangent(z, data), (z,), (v,),
-                                                      has_aux=True))
-        self._vg_fn = jit(self._value_and_grad_forward if self._forward_grad
-                          else self._value_and_grad_reverse)
+        self._jvp_fn = jax.jit(lambda z, v, data: jax.jvp(lambda z: tangent(z, data), (z,), (v,),
+                                                          has_aux=True))
+        self._vg_fn = jax.jit(self._value_and_grad_forward if self._forward_grad
+                              else self._value_and_grad_reverse)
 
     @property
     def _forward_grad(self) -> bool:

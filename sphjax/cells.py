@@ -15,7 +15,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .compile_options import jit
 from .jaxmd import partition
 
 PACKED_SORT_LIMIT = 2**31  # cells x particles below this: the cell fill sorts one int32 key
@@ -62,13 +61,13 @@ def candidates(r, box, cell_size, reach2, cap: int):
     return cand, keep, cell_overflow
 
 
-@functools.partial(jit, static_argnums=(1, 2, 3, 4))
+@functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
 def occupancy(r, box, cell_size, reach2, cap: int):
     """The most neighbours any particle has (an allocation's K before its headroom)."""
     return jnp.max(jnp.sum(candidates(r, box, cell_size, reach2, cap)[1], axis=1))
 
 
-dense_list_jit = jit(dense_list, static_argnums=(1, 2, 3, 4, 5))
+dense_list_jit = jax.jit(dense_list, static_argnums=(1, 2, 3, 4, 5))
 
 
 def cell_geometry(box, min_cell_size):

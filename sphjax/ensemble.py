@@ -23,7 +23,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import case, checks, compile_options, neighbors, rollout
+from . import case, checks, neighbors, rollout
 from .case import CaseError
 from .rollout import Rate, Unstable, describe_bad, initial_state, scan_steps, show_progress
 from .step import make_step, neighbor_search
@@ -207,7 +207,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     step = make_step(scene, particles, axis_name=MEMBERS)
     search = neighbor_search(scene)
     rank0 = jax.process_index() == 0
-    per_device = lambda f: compile_options.jit(jax.shard_map(  # noqa: E731
+    per_device = lambda f: jax.jit(jax.shard_map(  # noqa: E731
         jax.vmap(f, axis_name=MEMBERS), mesh=mesh, in_specs=PartitionSpec(AXIS),
         out_specs=PartitionSpec(AXIS), check_vma=False))
 

@@ -31,9 +31,7 @@ def per_frame(reading, *frames, **fixed):
     vmapped)."""
     import jax
 
-    from .compile_options import jit
-
-    return np.asarray(jit(jax.vmap(lambda *f: reading(*f, **fixed)))(*frames))
+    return np.asarray(jax.jit(jax.vmap(lambda *f: reading(*f, **fixed)))(*frames))
 
 
 def _frame_at(run, t):

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import compile_options, neighbors
+from . import neighbors
 from .state import Phase, State
 from .step import NEIGHBORS, inside_tank
 
@@ -119,7 +119,7 @@ def make_chunk(step, n_steps: int, probes=None):
     probes: sample(state, params) -> pytree (sphjax.probes), evaluated after every step; samples
     is that pytree stacked over the chunk's steps (None without probes)."""
 
-    @compile_options.jit
+    @jax.jit
     def chunk(state, params, nbrs):
         observe = (lambda st: probes(st, params)) if probes is not None else None
         (state, nbrs, rep), samples = scan_steps(step, state, params, nbrs, n_steps,
@@ -211,7 +211,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     fresh = nbrs is None  # the list is allocated here, at these positions
     nbrs = search.allocate(state.position) if nbrs is None else nbrs
     prime = getattr(step, "prime", None)  # one-evaluation schemes: the rates at t = 0
-    prime = (functools.partial(compile_options.jit(prime, static_argnames="fresh"), fresh=fresh)
+    prime = (functools.partial(jax.jit(prime, static_argnames="fresh"), fresh=fresh)
              if prime is not None else (lambda s, p, nb: s))  # (jit of the step's own prime:
     # runs that share a step share its compiled program)
     state0, state = state, prime(state, params, nbrs)
