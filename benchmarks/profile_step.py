@@ -1,12 +1,15 @@
 """Where a step's time goes: the dam-break step split into its parts, per particle.
 
     python benchmarks/profile_step.py [--case dam_break] [--dp 0.02] [--steps 200] [--from-time T]
+        [--set KEY=VALUE ...]
 
 --from-time T profiles the flow at t = T (run there first, the list allocated for that state)
 instead of at rest: a developed flow rebuilds more often and fills its cells unevenly.
 
 Times (medians of 3, each part in its own compiled scan of `--steps` repetitions):
-  - the whole step (predictor-corrector: two rate evaluations + neighbour update check);
+  - the whole step of the case's own scheme (the shipped dam break: velocity Verlet + Fourtakas,
+    one rate evaluation; `--set integrator='"predictor_corrector"'` for the paper's two) with its
+    neighbour update check;
   - one rate evaluation with every term of the scene, then with one term switched off at a time
     (the difference is that term's cost) and with all optional terms off;
   - the pair geometry alone (gathers, distances, kernel and its gradient);
