@@ -213,7 +213,7 @@ class NeighborSearch:
         slots and its wall rows to 832 x 28 in its default run, every later step paying for
         it.) When only a sub-list ran out, nbrs is kept (its K and its cell list) and only its
         sub-lists are rebuilt, with twice the rows and 4 more slots."""
-        code = int(np.bitwise_or.reduce(np.asarray(code, np.int64).ravel()))
+        code = ran_out(code)
         if sublists_only(code):
             return self.grow_sublists(nbrs)
         full = dataclasses.replace(nbrs, error=partition.PartitionError(
@@ -370,8 +370,13 @@ def describe(nbrs) -> str:
 def sublists_only(code) -> bool:
     """True when an overflow code (Neighbors.did_buffer_overflow, host side; any shape: the
     codes of a batch) says that only sub-lists ran out: the list's K and cell list are enough."""
-    code = int(np.bitwise_or.reduce(np.asarray(code, np.int64).ravel()))
-    return code == SUBLIST_OVERFLOW
+    return ran_out(code) == SUBLIST_OVERFLOW
+
+
+def ran_out(code) -> int:
+    """The overflow bits of a code (Neighbors.did_buffer_overflow, host side), or of a batch's
+    codes of any shape taken together (their bitwise or)."""
+    return int(np.bitwise_or.reduce(np.asarray(code, np.int64).ravel()))
 
 
 def overflowed(nbrs) -> bool:

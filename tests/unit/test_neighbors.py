@@ -66,10 +66,10 @@ def test_what_ran_out_grows_by_at_least_8_and_nothing_else_grows_with_it():
     assert full.idx.shape[1] == k + 8  # the positions' own K was the full one: 8 above it
     again = s.grow(jnp.asarray(pos), full, PEC.NEIGHBOR_LIST_OVERFLOW, 2)
     assert again.idx.shape[1] == k + 16  # the redone chunk ran out again: 8 above that list
-    cells = s.grow(jnp.asarray(pos), fresh, PEC.CELL_LIST_OVERFLOW, 1)
-    assert cells.cell_list_capacity == fresh.cell_list_capacity + 8
-    assert cells.idx.shape[1] == k  # K was enough: not grown with the cells
-    for grown in (grown, full, again, cells):
+    wider_cells = s.grow(jnp.asarray(pos), fresh, PEC.CELL_LIST_OVERFLOW, 1)
+    assert wider_cells.cell_list_capacity == fresh.cell_list_capacity + 8
+    assert wider_cells.idx.shape[1] == k  # K was enough: not grown with the cells
+    for grown in (grown, full, again, wider_cells):
         assert not overflowed(grown)
         assert _pairs(grown, len(pos)) == brute_force_pairs(pos, 0.05)
 
