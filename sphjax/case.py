@@ -220,20 +220,29 @@ def load(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
     name = p.name if p.suffix == ".toml" else f"{p.name}.toml"
     if p.is_file():
         text, source = read_text(p, "a case file"), str(path)
+        where = str(p.resolve())  # (a resume from another folder still finds it)
     elif packaged.joinpath(name).is_file() and p.parent == Path("."):
         text, source = packaged.joinpath(name).read_text(), name
+        where = name
     else:
         shipped = sorted(c.name for c in packaged.iterdir() if c.name.endswith(".toml"))
         raise CaseError(f"case file {str(path)!r} not found (packaged cases: {', '.join(shipped)})")
+    return load_text(text, overrides, where, shown=source)
+
+
+def load_text(text: str, overrides=(), where: str = "", shown: str = "a case") -> dict:
+    """`load` of a case file's text (a run's own, from its run.h5, for --resume). where: the
+    case as it can be loaded again (a path or a packaged name), kept as cfg["_source"]."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise CaseError(f"{source}: not valid TOML ({e})") from None
+        raise CaseError(f"{shown}: not valid TOML ({e})") from None
     cfg = validate(apply_overrides(raw, list(overrides)))
     checks.new_run(cfg)
     checks.times(cfg, set_keys(overrides))
     cfg["_text"] = text
     cfg["_overrides"] = list(overrides)
+    cfg["_source"] = where  # the case as `--resume` loads it again to see that it is unchanged
     return cfg
 
 

@@ -24,20 +24,44 @@ class Parser(argparse.ArgumentParser):
 
 
 def _run(args) -> int:
-    from . import case, checks
+    from . import case, checks, runfolder
 
+    if args.resume is not None:
+        return _resume(args)
     cfg = case.load(args.case, args.set)  # validates everything before any JAX work
     out = check_out(args.out, f"runs/{cfg['name']}")
     for warning in checks.warnings(cfg):
         print(warning, file=sys.stderr)
-    fresh_out(out, RUN_FILES)
-    run_case(cfg, out, progress=not args.quiet)
+    with runfolder.lock(out):  # a second run into `out` is refused before it clears anything
+        fresh_out(out, RUN_FILES)
+        run_case(cfg, out, progress=not args.quiet)
+    return 0
+
+
+def _resume(args) -> int:
+    """`sphjax run --resume DIR`: the run in DIR, on from its last complete frame."""
+    from . import runfolder
+
+    out = Path(args.resume)
+    if args.out is not None:
+        raise CaseError(f"--out {args.out!r} with --resume: a resumed run writes into the "
+                        f"folder it resumes ({out})")
+    with runfolder.lock(out):
+        cfg, status = runfolder.resume_config(out, args.case, args.set)
+        if status == "complete":
+            print(f"{out}: the run is complete ({cfg['name']}, t_end = {cfg['t_end']:g} s); "
+                  f"nothing to resume", file=sys.stderr)
+            return 0
+        if not (status == "running" or status.startswith("interrupted")):
+            raise CaseError(f"--resume {out}: the run stopped: {status}; a resume would stop "
+                            f"there again: change the case and start a new run")
+        run_case(cfg, out, progress=not args.quiet, resume=True)
     return 0
 
 
 # the files a run / an ensemble writes (its own names: globs only over the time in a name),
 # which a later one into the folder clears; the first is the sign of an earlier one there
-RUN_FILES = ("run.h5", "run.xdmf", "summary.json", "probes.csv", "probes.png",
+RUN_FILES = ("run.h5", "run.xdmf", "summary.json", "resume.npz", "probes.csv", "probes.png",
              "snapshot_t[0-9]*.png", "vectors_t[0-9]*.png", "sediment_stations.png",
              "sediment_profiles.png", "kinetic_energy.png", "martin_moyce.png",
              "profiles_vs_rondon_loose.png", *(f"front_vs_{d}.png" for d in SCHEMA["plot.data"][2] if d))
@@ -97,33 +121,72 @@ def json_ready(x):
     return x
 
 
-def run_case(cfg, out: Path, *, progress=True) -> dict:
-    """Run a validated config into `out` (run.h5, run.xdmf, summary.json, PNGs)."""
+def run_case(cfg, out: Path, *, progress=True, resume=False) -> dict:
+    """Run a validated config into `out` (run.h5, run.xdmf, summary.json, PNGs; resume.npz,
+    the carry to resume from, while it runs). resume: go on from out's resume.npz, after the
+    frames of its run.h5 (`sphjax run --resume`). SIGTERM or Ctrl-C end it after the frame in
+    progress (exit code 128 + the signal), a failed write (a full disk) with exit code 4, each
+    with the frames written so far kept."""
     import jax
 
     if cfg["precision"] == "float64":
         jax.config.update("jax_enable_x64", True)
-    from . import case, io, probes, rollout
+    from . import case, checkpoint, io, probes, rollout, runfolder
 
     scene, particles, params = case.build(cfg)
     print(f"{cfg['name']}: {scene.n_fluid} fluid + {scene.n_total - scene.n_fluid} boundary "
           f"particles, dt = {scene.dt:.3g} s, {scene.n_frames * scene.steps_per_frame} steps, "
           f"output -> {out}", file=sys.stderr)
-    writer = io.RunWriter(out / "run.h5", scene, particles, cfg, params, __version__)
-    try:
-        summary = rollout.simulate(scene, particles, params,
-                                   on_frame=lambda k, s: writer.write(s), progress=progress,
-                                   **probes.recorder(cfg, particles, dt=scene.dt,
-                                                     write=writer.write_probes))
-    except rollout.Unstable as e:
-        writer.close(status=str(e), exclusions=e.exclusions)
-        n = len(writer.times)
-        kept = f" and the {len(e.exclusions)} exclusion(s) (/exclusions)" if e.exclusions else ""
-        print(f"\nerror: {e}. The {n} frame(s) written so far{kept} are kept in "
-              f"{out / 'run.h5'}", file=sys.stderr)
-        plot_dir(out, cfg)
-        raise SystemExit(3)
+    start = _resume_start(out, scene, particles) if resume else None
+    path = out / ("run.h5.resume" if resume else "run.h5")
+    writer = io.RunWriter(path, scene, particles, cfg, params, __version__)
+    if resume:
+        with io.open_run(out / "run.h5") as src:
+            writer.copy_from(src, start["frame"] + 1)
+        os.replace(path, out / "run.h5")   # (the open file goes on under its new name)
+        writer.path = out / "run.h5"
+        print(f"resuming at frame {start['frame']} (t = {float(start['state'].time):.6g} s) of "
+              f"{scene.n_frames}", file=sys.stderr)
+    records = []
+
+    def save(k, state, nbrs, exclusions, counters):
+        try:
+            checkpoint.save(out, k, state, nbrs, exclusions=exclusions, counters=counters)
+        except OSError as e:
+            raise io.OutputError(f"writing {out / checkpoint.NAME} after frame {k} failed: "
+                                 f"{e}") from None
+    with runfolder.StopOnSignal() as signals:
+        try:
+            summary = rollout.simulate(
+                scene, particles, params, progress=progress, start=start,
+                on_frame=lambda k, s: writer.write(s, records), exclusions=records,
+                on_checkpoint=save, stop_requested=signals.requested,
+                **probes.recorder(cfg, particles, dt=scene.dt, write=writer.write_probes))
+        except rollout.Unstable as e:
+            writer.close(status=str(e), exclusions=e.exclusions)
+            n = len(writer.times)
+            kept = f" and the {len(e.exclusions)} exclusion(s) (/exclusions)" if e.exclusions else ""
+            print(f"\nerror: {e}. The {n} frame(s) written so far{kept} are kept in "
+                  f"{out / 'run.h5'}", file=sys.stderr)
+            (out / checkpoint.NAME).unlink(missing_ok=True)
+            plot_dir(out, cfg)
+            raise SystemExit(3)
+        except (rollout.Interrupted, KeyboardInterrupt) as e:
+            t = writer.times[-1] if writer.times else 0.0
+            why = str(e) or (f"interrupted at t = {t:.6g} s ({signals.reason or 'SIGINT'}; "
+                             f"the frame in progress dropped)")
+            writer.close(status=why, exclusions=records)
+            print(f"\n{why}: the {len(writer.times)} complete frame(s) are kept in "
+                  f"{out / 'run.h5'}; go on with `sphjax run --resume {out}`", file=sys.stderr)
+            raise SystemExit(signals.exit_code)
+        except io.OutputError as e:
+            writer.abandon(str(e))
+            print(f"\nerror: {e}. The {len(writer.times)} complete frame(s) are kept in "
+                  f"{out / 'run.h5'}; free space, then `sphjax run --resume {out}`",
+                  file=sys.stderr)
+            raise SystemExit(4)
     writer.close(exclusions=summary["exclusions"])
+    (out / checkpoint.NAME).unlink(missing_ok=True)
     if summary["excluded"]:
         print(f"{summary['excluded']} stray fluid particle(s) were excluded (stop_after_excluded "
               f"= {scene.stop_after_excluded:g} of {scene.n_fluid}): see summary.json "
@@ -144,6 +207,18 @@ def run_case(cfg, out: Path, *, progress=True) -> dict:
               f"{summary['martin_moyce_start_lag_T']:g} (raw {_percent(summary['martin_moyce_front_error_raw'])}), "
               f"residual height {_percent(summary['martin_moyce_height_error'])}", file=sys.stderr)
     return summary
+
+
+def _resume_start(out: Path, scene, particles) -> dict:
+    """The carry of out's resume.npz (checkpoint.load), or one line on why there is none."""
+    from . import checkpoint, rollout
+    from .step import neighbor_search
+
+    if checkpoint.frame_of(out) is None:
+        raise CaseError(f"--resume {out}: no {checkpoint.NAME} (the run stopped before its "
+                        f"first frame was complete): start it again without --resume")
+    template = neighbor_search(scene).allocate(rollout.initial_state(scene, particles).position)
+    return checkpoint.load(out, template)
 
 
 def _rate(summary) -> str:
@@ -340,6 +415,8 @@ def add_parsers(sub):
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a case key (dotted TOML path), e.g. --set dp=0.04")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--resume", metavar="DIR", help="go on with the stopped run in DIR from its "
+                   "last complete frame (its case and overrides are read from DIR/run.h5)")
     r.set_defaults(func=_run)
     e = sub.add_parser("ensemble", help="run a batch of Params in one vmapped, sharded rollout")
     e.add_argument("case", nargs="?", default=None, help="case file (.toml)")

@@ -18,7 +18,10 @@ from . import neighbors
 from .state import Phase, State
 from .step import NEIGHBORS, inside_tank
 
-MAX_REALLOCATIONS = 6
+MAX_REALLOCATIONS = 6  # in one frame
+MAX_RUN_REALLOCATIONS = 16  # in a whole run: a list that outgrows its room frame after frame
+# is packing particles ever closer (the shipped cases reallocate 0-2 times), and each
+# reallocation recompiles the chunk: the run stops with Overflow instead of growing without end
 # A checkpointed step saves its neighbour indices (step.saved_indices), so the backward pass
 # recomputes the step's rates but not its list rebuild.
 SAVE_NEIGHBORS = jax.checkpoint_policies.save_only_these_names(NEIGHBORS)
@@ -37,12 +40,30 @@ class Overflow(Unstable):
     the run cannot go on, so it stops as an unstable one does (its frames kept)."""
 
 
-def overflow_stop(scene, frame: int, nbrs, reallocations: int, member=None) -> Overflow:
+class Interrupted(RuntimeError):
+    """A run stopped on request (SIGTERM, Ctrl-C) after its frame `frame`, complete and
+    written; the message reads "interrupted at t = ... s (why)"."""
+    frame = 0
+    exclusions = ()
+
+
+def overflow_stop(scene, frame: int, nbrs, reallocations: int, member=None,
+                  run_total: int = 0) -> Overflow:
     """The stop of frame `frame`, whose list still overflows at nbrs's room (the last one
     allocated for it) after `reallocations` tries. A list that outgrows 8 more slots per
     reallocation is packing particles ever closer: an instability starting, more often than
     too little room at the start."""
     who = "" if member is None else f"member {member}: "
+    if run_total >= MAX_RUN_REALLOCATIONS:
+        stop = Overflow(
+            f"{who}neighbour list overflows again at frame {frame} (t = "
+            f"{frame * scene.steps_per_frame * scene.dt:.5f} s) after {run_total} "
+            f"reallocations in this run (at most {MAX_RUN_REALLOCATIONS}), now at "
+            f"{neighbors.describe(nbrs)}: particles keep packing closer; lower `cfl` (now "
+            f"{scene.cfl}) or dp, or raise `neighbors.capacity_multiplier` (now "
+            f"{scene.capacity_multiplier:g}, at most 4) to start with more room")
+        stop.member = member
+        return stop
     stop = Overflow(
         f"{who}neighbour list still overflows at frame {frame} (t = "
         f"{frame * scene.steps_per_frame * scene.dt:.5f} s) after {reallocations} "
@@ -190,11 +211,21 @@ def advice(scene, top: int, rest: int) -> str:
 
 def simulate(scene, particles, params, *, step=None, on_frame: Callable | None = None,
              progress: bool = True, stream=None, nbrs=None, probes=None,
-             on_probes: Callable | None = None):
+             on_probes: Callable | None = None, start: dict | None = None,
+             on_checkpoint: Callable | None = None, stop_requested: Callable | None = None,
+             exclusions: list | None = None):
     """Run the scene to its last frame. Calls on_frame(k, state) for k = 0..n_frames.
-    probes: sample(state, params) -> {name: value}, sampled after every step inside the scan;
-    on_probes(times (n,) s, {name: (n, ...)}) gets t = 0, then each finished frame's steps
-    (`sphjax.probes.recorder` builds both and keeps every k-th step).
+    exclusions: a list that the records of excluded particles are appended to as they happen
+    (the caller's: its on_frame sees them; default a new one). probes: sample(state, params) -> {name: value},
+    sampled after every step inside the scan; on_probes(times (n,) s, {name: (n, ...)}) gets
+    t = 0, then each finished frame's steps (`sphjax.probes.recorder` builds both and keeps
+    every k-th step).
+
+    start: a resume's carry (checkpoint.load: frame, state, nbrs, exclusions, counters): the
+    run goes on after that frame, and neither t = 0 nor the frames before are handed on again.
+    on_checkpoint(k, state, nbrs, exclusions, counters): after on_frame of every frame k >= 1,
+    the carry to resume from (checkpoint.save). stop_requested() -> a reason or None, asked
+    after each frame: a reason ends the run there with Interrupted (a signal's handler sets it).
 
     Returns a summary dict (steps, wall time, particle-steps/s, worst dt ratio, reallocations).
     Raises Unstable (its subclass Overflow: a neighbour list that cannot be made to fit);
@@ -207,24 +238,32 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     step = step or make_step(scene, particles)
     search = neighbor_search(scene)
     chunk = make_chunk(step, scene.steps_per_frame, probes)
-    state = initial_state(scene, particles)
+    state = initial_state(scene, particles) if start is None else start["state"]
     fresh = nbrs is None  # the list is allocated here, at these positions
-    nbrs = search.allocate(state.position) if nbrs is None else nbrs
+    nbrs = start["nbrs"] if start is not None else (
+        search.allocate(state.position) if nbrs is None else nbrs)
     prime = getattr(step, "prime", None)  # one-evaluation schemes: the rates at t = 0
     prime = (functools.partial(jax.jit(prime, static_argnames="fresh"), fresh=fresh)
              if prime is not None else (lambda s, p, nb: s))  # (jit of the step's own prime:
     # runs that share a step share its compiled program)
-    state0, state = state, prime(state, params, nbrs)
-    if on_probes:
-        on_probes(np.zeros(1), jax.tree.map(lambda a: np.asarray(a)[None], probes(state, params)))
-    if on_frame:
-        on_frame(0, state)
-    n_realloc, worst_ratio, compile_s = 0, 0.0, None
-    exclusions = []
+    counters = dict(reallocations=0, worst_dt_ratio=0.0)
+    exclusions = [] if exclusions is None else exclusions
+    if start is None:
+        state0, state = state, prime(state, params, nbrs)
+        if on_probes:
+            on_probes(np.zeros(1), jax.tree.map(lambda a: np.asarray(a)[None],
+                                                probes(state, params)))
+        if on_frame:
+            on_frame(0, state)
+    else:  # the carry holds the rates and the list of its frame as they were
+        counters.update(start["counters"])
+        exclusions[:] = start["exclusions"]
+    first = 1 if start is None else start["frame"] + 1
+    n_realloc, worst_ratio, compile_s = counters["reallocations"], counters["worst_dt_ratio"], None
     t_start = _time.perf_counter()
     run_s = 0.0
     rate = Rate(scene)
-    for k in range(1, scene.n_frames + 1):
+    for k in range(first, scene.n_frames + 1):
         t0, realloc0 = _time.perf_counter(), n_realloc
         for attempt in range(1, MAX_REALLOCATIONS + 2):
             new, new_nbrs, rep, samples = chunk(state, params, nbrs)
@@ -233,8 +272,8 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             # one that is still unstable with more room is reported as unstable.
             if not neighbors.overflowed(new_nbrs) or (bad_step >= 0 and attempt > 1):
                 break
-            if attempt > MAX_REALLOCATIONS:
-                stop = overflow_stop(scene, k, new_nbrs, attempt - 1)
+            if attempt > MAX_REALLOCATIONS or n_realloc >= MAX_RUN_REALLOCATIONS:
+                stop = overflow_stop(scene, k, new_nbrs, attempt - 1, run_total=n_realloc)
                 stop.exclusions = list(exclusions)  # kept in run.h5 as at any stop
                 raise stop
             nbrs = search.grow(state.position, nbrs, new_nbrs.did_buffer_overflow, attempt)
@@ -245,11 +284,11 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             print(f"{lead}neighbour list overflow at frame {k}: reallocated with "
                   f"{neighbors.describe(nbrs)}, redoing the chunk", file=stream)
         dt_chunk = _time.perf_counter() - t0
-        if k == 1:
+        if compile_s is None:
             compile_s = dt_chunk
         else:
             run_s += dt_chunk
-        rate.add(k, dt_chunk, recompiled=n_realloc > realloc0)
+        rate.add(k - first + 1, dt_chunk, recompiled=n_realloc > realloc0)
         if bad_step >= 0 and "excluded" not in rep:
             if on_probes:  # the steps before the bad one are kept
                 _hand_probes(on_probes, scene, k, samples, bad_step)
@@ -270,15 +309,26 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             _hand_probes(on_probes, scene, k, samples, scene.steps_per_frame)
         if on_frame:
             on_frame(k, state)
+        counters = dict(reallocations=n_realloc, worst_dt_ratio=worst_ratio)
+        if on_checkpoint:
+            on_checkpoint(k, state, nbrs, exclusions, counters)
         if progress:
             show_progress(scene, k, rate, t_start, stream, excluded=len(exclusions))
+        reason = stop_requested() if stop_requested else None
+        if reason and k < scene.n_frames:
+            if progress:
+                print(file=stream)
+            stop = Interrupted(f"interrupted at t = {float(state.time):.6g} s ({reason})")
+            stop.frame, stop.exclusions = k, list(exclusions)
+            raise stop
     n_steps = scene.n_frames * scene.steps_per_frame
-    timed_steps = max(n_steps - scene.steps_per_frame, 1)
+    timed_steps = max((scene.n_frames - first) * scene.steps_per_frame, 1)  # after the first
     if progress:
         print(file=stream)
     return dict(
         steps=n_steps, wall_s=_time.perf_counter() - t_start, first_chunk_s=compile_s,
         particle_steps_per_s=(scene.n_fluid * timed_steps / run_s) if run_s > 0 else float("nan"),
+        resumed_from_frame=None if start is None else start["frame"],
         worst_dt_ratio=worst_ratio, reallocations=n_realloc,
         neighbor_capacity=int(nbrs.idx.shape[1]), final_state=state,
         excluded=len(exclusions), exclusions=exclusions)

@@ -95,7 +95,8 @@ BROKEN = {
     "case not TOML": (lambda p: _edit(p, lambda f: f.attrs.__setitem__("case", "name = [oops")),
                       "the `case` attribute is not valid TOML"),
     "no frames": (lambda p: _edit(p, _no_frames), "no frames (/time is empty)"),
-    "frames apart": (lambda p: _edit(p, lambda f: f["time"].resize(2, axis=0)),
+    # (one frame more than /time is a frame a kill cut off, left out: two more is no run's)
+    "frames apart": (lambda p: _edit(p, lambda f: f["time"].resize(1, axis=0)),
                      "/position has shape (3, "),
 }
 

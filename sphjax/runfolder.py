@@ -1,0 +1,118 @@
+"""An output folder as a run holds it: one writer at a time (`lock`), a clean end on SIGTERM
+and Ctrl-C (`StopOnSignal`), and what `sphjax run --resume DIR` reads back (`resume_config`)."""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from .schema import CaseError
+
+@contextlib.contextmanager
+def lock(out: Path):
+    """Hold `out` for this process: a second run, ensemble or resume into the same folder is
+    refused in one line before it makes or clears anything. An flock on the folder itself (no
+    file is left in it), so the kernel drops it when the holder dies, SIGKILL included: a
+    killed run's folder can be resumed at once."""
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise CaseError(f"{out}: in use by another sphjax run, ensemble or resume; wait for it "
+                        f"to end or give another --out (nothing in {out} was changed)") from None
+    try:
+        yield
+    finally:
+        os.close(fd)
+
+
+class StopOnSignal:
+    """While active, SIGTERM and SIGINT (Ctrl-C) ask the run to stop after the frame in
+    progress (`requested` returns the signal's name; rollout.simulate asks after each frame),
+    so the file is closed with every frame complete. A second one raises KeyboardInterrupt at
+    once: the frame in progress is dropped. Off the main thread (where Python allows no
+    handler) it does nothing."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self, stream=None):
+        self.reason, self.signum, self.old = None, None, {}
+        self.stream = stream or sys.stderr
+
+    def requested(self):
+        return self.reason
+
+    def _handle(self, signum, frame):
+        if self.reason is not None:
+            raise KeyboardInterrupt
+        self.signum, self.reason = signum, signal.Signals(signum).name
+        print(f"\n{self.reason}: stopping after the frame in progress (again: stop now, "
+              f"dropping it)", file=self.stream, flush=True)
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self.old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc):
+        for s, old in self.old.items():
+            signal.signal(s, old)
+        return False
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal's number, as a shell reports a process the signal ended (130 for
+        Ctrl-C, 143 for SIGTERM)."""
+        return 128 + int(self.signum or signal.SIGINT)
+
+
+def resume_config(out: Path, case_arg=None, sets=()):
+    """(cfg, status) of the run in `out` to resume: its case and overrides as run.h5 keeps
+    them, refused in one line when the case file it was made from has changed since (naming
+    the first key that differs), or when a CASE or --set given with --resume differs from
+    them (a --set is taken on top of the run's own). status: the run's status attribute
+    ("complete": nothing to do)."""
+    from . import case, io
+
+    path = out / "run.h5"
+    if not path.is_file():
+        raise CaseError(f"--resume {out}: no run.h5 in this directory (nothing to resume)")
+    try:
+        with io.open_run(path) as f:
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    except OSError as e:
+        raise CaseError(f"--resume {out}: run.h5 cannot be read as HDF5 ({e})") from None
+    if "case" not in attrs:
+        raise CaseError(f"--resume {out}: run.h5 has no `case` attribute; {io.RUN_FILE}")
+    stored = case.of_run(attrs)
+    given = [o.decode() if isinstance(o, bytes) else str(o) for o in attrs.get("override_list", [])]
+    source = attrs.get("case_source", "")
+    if case_arg is not None or sets:
+        _same(stored, case.load(case_arg or source or None, given + list(sets)),
+              "the CASE and --set given with --resume (on top of the run's own --set)")
+    elif source and (Path(source).is_file() or not Path(source).is_absolute()):
+        try:
+            now = case.load(source, given)
+        except CaseError as e:
+            raise CaseError(f"--resume {out}: the run's case {source} is refused now: {e}") from None
+        _same(stored, now, f"the case file {source} (changed since the run started)")
+    cfg = case.load_text(attrs["case"], given, source)
+    return cfg, str(attrs.get("status", ""))
+
+
+def _same(stored: dict, now: dict, what: str) -> None:
+    """A one-line refusal naming the first key whose value differs between the run's config
+    and `now`'s."""
+    for key in sorted(set(stored) | set(now)):
+        if key.startswith("_"):
+            continue
+        a, b = stored.get(key, "<absent>"), now.get(key, "<absent>")
+        if a != b:
+            raise CaseError(f"--resume: {key} = {b!r} in {what}, but the run was made with "
+                            f"{key} = {a!r}; start a new run (without --resume) to use it")
