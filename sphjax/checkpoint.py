@@ -50,11 +50,15 @@ def save(out: Path, frame: int, state: State, nbrs, *, exclusions=(), counters=N
     for k, v in (counters or {}).items():
         data["count_" + k] = np.asarray(v)
     tmp = out / f".{name}.tmp.npz"
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, out / name)
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, out / name)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # (a full disk: the last complete carry stays)
+        raise
 
 
 def load(out: Path, template, name: str = NAME) -> dict:

@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
+import tempfile
 from pathlib import Path
 
-from . import __version__
 from .case import SCHEMA, CaseError
 
 
@@ -48,14 +47,9 @@ def _resume(args) -> int:
                         f"folder it resumes ({out})")
     with runfolder.lock(out):
         cfg, status = runfolder.resume_config(out, args.case, args.set)
-        if status == "complete":
-            print(f"{out}: the run is complete ({cfg['name']}, t_end = {cfg['t_end']:g} s); "
-                  f"nothing to resume", file=sys.stderr)
-            return 0
-        if not (status == "running" or status.startswith("interrupted")):
-            raise CaseError(f"--resume {out}: the run stopped: {status}; a resume would stop "
-                            f"there again: change the case and start a new run")
-        run_case(cfg, out, progress=not args.quiet, resume=True)
+        if runfolder.resumable(out, status, "run", f"{cfg['name']}, t_end = "
+                               f"{cfg['t_end']:g} s; nothing to resume"):
+            run_case(cfg, out, progress=not args.quiet, resume=True)
     return 0
 
 
@@ -65,7 +59,7 @@ RUN_FILES = ("run.h5", "run.xdmf", "summary.json", "resume.npz", "probes.csv", "
              "snapshot_t[0-9]*.png", "vectors_t[0-9]*.png", "sediment_stations.png",
              "sediment_profiles.png", "kinetic_energy.png", "martin_moyce.png",
              "profiles_vs_rondon_loose.png", *(f"front_vs_{d}.png" for d in SCHEMA["plot.data"][2] if d))
-ENSEMBLE_FILES = ("ensemble.h5", "ensemble.json", "ensemble_members.png",
+ENSEMBLE_FILES = ("ensemble.h5", "ensemble.json", "resume.npz", "ensemble_members.png",
                   "ensemble_stations.png", "ensemble_summary.png")
 
 
@@ -99,8 +93,11 @@ def check_out(text, default: str | None = None) -> Path | None:
     if not existing.is_dir():
         raise CaseError(f"{shown}: {str(existing)!r} is a file, not a directory; expected a "
                         f"directory (made if missing)")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise CaseError(f"{shown}: the directory {str(existing)!r} is not writable")
+    try:  # a file made and removed at once: os.access says yes to root on a read-only mount
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as e:
+        raise CaseError(f"{shown}: the directory {str(existing)!r} is not writable "
+                        f"({e.strerror or e})") from None
     return path
 
 
@@ -121,124 +118,18 @@ def json_ready(x):
     return x
 
 
-def run_case(cfg, out: Path, *, progress=True, resume=False) -> dict:
-    """Run a validated config into `out` (run.h5, run.xdmf, summary.json, PNGs; resume.npz,
-    the carry to resume from, while it runs). resume: go on from out's resume.npz, after the
-    frames of its run.h5 (`sphjax run --resume`). SIGTERM or Ctrl-C end it after the frame in
-    progress (exit code 128 + the signal), a failed write (a full disk) with exit code 4, each
-    with the frames written so far kept."""
-    import jax
+def run_case(cfg, out: Path, **kw) -> dict:
+    """Run a validated config into `out`: sphjax/runner.py's run_case."""
+    from . import runner
 
-    if cfg["precision"] == "float64":
-        jax.config.update("jax_enable_x64", True)
-    from . import case, checkpoint, io, probes, rollout, runfolder
-
-    scene, particles, params = case.build(cfg)
-    print(f"{cfg['name']}: {scene.n_fluid} fluid + {scene.n_total - scene.n_fluid} boundary "
-          f"particles, dt = {scene.dt:.3g} s, {scene.n_frames * scene.steps_per_frame} steps, "
-          f"output -> {out}", file=sys.stderr)
-    start = _resume_start(out, scene, particles) if resume else None
-    path = out / ("run.h5.resume" if resume else "run.h5")
-    writer = io.RunWriter(path, scene, particles, cfg, params, __version__)
-    if resume:
-        with io.open_run(out / "run.h5") as src:
-            writer.copy_from(src, start["frame"] + 1)
-        os.replace(path, out / "run.h5")   # (the open file goes on under its new name)
-        writer.path = out / "run.h5"
-        print(f"resuming at frame {start['frame']} (t = {float(start['state'].time):.6g} s) of "
-              f"{scene.n_frames}", file=sys.stderr)
-    records = []
-
-    def save(k, state, nbrs, exclusions, counters):
-        try:
-            checkpoint.save(out, k, state, nbrs, exclusions=exclusions, counters=counters)
-        except OSError as e:
-            raise io.OutputError(f"writing {out / checkpoint.NAME} after frame {k} failed: "
-                                 f"{e}") from None
-    with runfolder.StopOnSignal() as signals:
-        try:
-            summary = rollout.simulate(
-                scene, particles, params, progress=progress, start=start,
-                on_frame=lambda k, s: writer.write(s, records), exclusions=records,
-                on_checkpoint=save, stop_requested=signals.requested,
-                **probes.recorder(cfg, particles, dt=scene.dt, write=writer.write_probes))
-        except rollout.Unstable as e:
-            writer.close(status=str(e), exclusions=e.exclusions)
-            n = len(writer.times)
-            kept = f" and the {len(e.exclusions)} exclusion(s) (/exclusions)" if e.exclusions else ""
-            print(f"\nerror: {e}. The {n} frame(s) written so far{kept} are kept in "
-                  f"{out / 'run.h5'}", file=sys.stderr)
-            (out / checkpoint.NAME).unlink(missing_ok=True)
-            plot_dir(out, cfg)
-            raise SystemExit(3)
-        except (rollout.Interrupted, KeyboardInterrupt) as e:
-            t = writer.times[-1] if writer.times else 0.0
-            why = str(e) or (f"interrupted at t = {t:.6g} s ({signals.reason or 'SIGINT'}; "
-                             f"the frame in progress dropped)")
-            writer.close(status=why, exclusions=records)
-            print(f"\n{why}: the {len(writer.times)} complete frame(s) are kept in "
-                  f"{out / 'run.h5'}; go on with `sphjax run --resume {out}`", file=sys.stderr)
-            raise SystemExit(signals.exit_code)
-        except io.OutputError as e:
-            writer.abandon(str(e))
-            print(f"\nerror: {e}. The {len(writer.times)} complete frame(s) are kept in "
-                  f"{out / 'run.h5'}; free space, then `sphjax run --resume {out}`",
-                  file=sys.stderr)
-            raise SystemExit(4)
-    writer.close(exclusions=summary["exclusions"])
-    (out / checkpoint.NAME).unlink(missing_ok=True)
-    if summary["excluded"]:
-        print(f"{summary['excluded']} stray fluid particle(s) were excluded (stop_after_excluded "
-              f"= {scene.stop_after_excluded:g} of {scene.n_fluid}): see summary.json "
-              f"'exclusions' and run.h5 /exclusions", file=sys.stderr)
-    summary.pop("final_state")
-    summary.update(n_fluid=scene.n_fluid, n_total=scene.n_total, dt=scene.dt)
-    if summary["worst_dt_ratio"] > DT_TOLERANCE:
-        print(f"warning: dt = {scene.dt:.3g} s exceeded the stability bound of eq. 19-21 by "
-              f"{summary['worst_dt_ratio']:.2f}x during the run; lower `dt_margin` (now "
-              f"{cfg['dt_margin']}: dt is that fraction of the bound at t = 0)", file=sys.stderr)
-    summary.update(plot_dir(out, cfg))
-    write_json(out / "summary.json", summary)
-    print(f"{summary['steps']} steps in {summary['wall_s']:.1f} s ({_rate(summary)})",
-          file=sys.stderr)
-    if "martin_moyce_front_error" in summary:
-        print(f"Martin & Moyce eq. 26 error: front {_percent(summary['martin_moyce_front_error'])} "
-              f"against Table 2 shifted by the experiment's start lag dT = "
-              f"{summary['martin_moyce_start_lag_T']:g} (raw {_percent(summary['martin_moyce_front_error_raw'])}), "
-              f"residual height {_percent(summary['martin_moyce_height_error'])}", file=sys.stderr)
-    return summary
+    return runner.run_case(cfg, out, **kw)
 
 
-def _resume_start(out: Path, scene, particles) -> dict:
-    """The carry of out's resume.npz (checkpoint.load), or one line on why there is none."""
-    from . import checkpoint, rollout
-    from .step import neighbor_search
+def run_ensemble(cfgs, keys, grid, out: Path, **kw) -> dict:
+    """Run validated member configs as one batch into `out`: sphjax/runner.py's."""
+    from . import runner
 
-    if checkpoint.frame_of(out) is None:
-        raise CaseError(f"--resume {out}: no {checkpoint.NAME} (the run stopped before its "
-                        f"first frame was complete): start it again without --resume")
-    template = neighbor_search(scene).allocate(rollout.initial_state(scene, particles).position)
-    return checkpoint.load(out, template)
-
-
-def _rate(summary) -> str:
-    """The rate after the first frame, or why there is none: a run of one frame has no frame
-    that ran without compiling (rollout.simulate's rate is then NaN)."""
-    rate, first = summary["particle_steps_per_s"], summary["first_chunk_s"]
-    if not math.isfinite(rate):
-        return (f"no particle-steps/s: the rate needs more than one frame, as the first "
-                f"includes compilation: {first:.1f} s")
-    return (f"{rate:.3g} fluid particle-steps/s after the first frame, which includes "
-            f"compilation: {first:.1f} s")
-
-
-def _percent(error: float) -> str:
-    """An eq. 26 error, or why there is none (NaN: too few data points within the run)."""
-    return f"{100 * error:.2f} %" if error == error else "n/a (too few data points in the run)"
-
-
-DT_TOLERANCE = 1.25  # the bound already carries the safety factor cfl (0.25): warn past 1.25x
-# (cfl scales dt and the bound alike, so it cannot lower this ratio; dt_margin does)
+    return runner.run_ensemble(cfgs, keys, grid, out, **kw)
 
 
 def plot_dir(out: Path, cfg=None, times=None) -> dict:
@@ -316,84 +207,24 @@ def _ensemble(args) -> int:
     distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     if args.coordinator is None:
         distributed.cpu_devices()  # one process: a CPU device per core, a share of members each
-    from . import checks, ensemble
+    from . import checks, ensemble, runfolder
 
+    if args.resume is not None:
+        if args.case is not None or args.set or args.vary or args.out is not None:
+            raise CaseError(f"--resume {args.resume}: give it alone (the case, --set, --vary "
+                            f"and the folder are the ensemble's own, read from ensemble.h5)")
+        out = Path(args.resume)
+        cfgs, keys, grid, status = runfolder.resume_members(out)
+        if runfolder.resumable(out, status, "ensemble", f"{len(cfgs)} members of "
+                               f"{cfgs[0]['name']}; no member left to run"):
+            run_ensemble(cfgs, keys, grid, out, progress=not args.quiet, resume=True)
+        return 0
     cfgs, keys, grid = ensemble.members(args.case, args.set, ensemble.parse_varies(args.vary))
     out = out or check_out(None, f"runs/{cfgs[0]['name']}_ensemble")
     for warning in checks.warnings(cfgs[0]):
         print(warning, file=sys.stderr)
     run_ensemble(cfgs, keys, grid, out, progress=not args.quiet)
     return 0
-
-
-def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True) -> dict:
-    """Run validated member configs as one batch into `out` (ensemble.h5, summary PNGs/JSON).
-    Several processes (after distributed.initialize): every process runs this, its own
-    members on its own devices; only process 0 creates `out` and writes into it."""
-    import jax
-
-    if cfgs[0]["precision"] == "float64":
-        jax.config.update("jax_enable_x64", True)
-    from . import ensemble, io, rollout
-
-    scene, particles, params = ensemble.batch(cfgs)
-    rank, writer = jax.process_index(), None
-    if rank == 0:
-        print(f"{len(cfgs)} members of {cfgs[0]['name']} ({', '.join(keys)}), {scene.n_fluid} "
-              f"fluid particles each, {jax.device_count()} device(s) in "
-              f"{jax.process_count()} process(es)", file=sys.stderr)
-        fresh_out(out, ENSEMBLE_FILES)
-        writer = io.EnsembleWriter(out / "ensemble.h5", scene, particles, cfgs[0], keys, grid,
-                                   [c["c0"] for c in cfgs], __version__)
-    try:  # on_frame on every process: the frame is gathered from all of them
-        summary = ensemble.simulate_ensemble(scene, particles, params, progress=progress,
-                                             on_frame=lambda k, s: writer and writer.write(s))
-    except rollout.Unstable as e:  # as a run stops: one line, exit 3, the frames kept
-        b = e.member
-        named = ", ".join(f"{k} = {v:g}" for k, v in zip(keys, grid[b]))
-        message = str(e).replace(f"member {b}: ", f"member {b} ({named}): ", 1)
-        kept = ""
-        if writer:  # process 0; like summary.json, ensemble.json is for a finished batch
-            writer.close(status=message)
-            kept = (f". The {len(writer.times)} frame(s) written so far are kept in "
-                    f"{out / 'ensemble.h5'}")
-            if len(writer.times) > 1:
-                _ensemble_pictures(cfgs[0], out)
-        print(f"\nerror: {message}{kept}", file=sys.stderr)
-        raise SystemExit(3)
-    except Exception as e:
-        if writer:
-            writer.close(status=str(e))
-        raise
-    for key in ("final_states", "sharded_states"):
-        summary.pop(key)
-    local = summary.pop("local_members")
-    if rank > 0:
-        print(f"process {rank} of {jax.process_count()}: members {local} done in "
-              f"{summary['wall_s']:.1f} s; process 0 writes {out}", file=sys.stderr)
-        return summary
-    writer.close()
-    summary.update(_ensemble_pictures(cfgs[0], out))
-    summary.update(keys=keys, values=grid.tolist())
-    write_json(out / "ensemble.json", summary)
-    print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
-          f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s); process 0 ran "
-          f"members {local}", file=sys.stderr)
-    return summary
-
-
-def _ensemble_pictures(cfg, out: Path) -> dict:
-    """ensemble_members.png, and with observe.stations ensemble_stations.png and
-    ensemble_summary.png; the figures of the latter."""
-    from . import plot
-
-    plot.ensemble_members(out / "ensemble.h5", out)
-    stations = cfg["observe.stations"]
-    if not stations:
-        return {}
-    times = cfg["observe.profile_times"] or [cfg["t_end"]]
-    return plot.ensemble_summary(out / "ensemble.h5", stations, times, out,
-                                 h=cfg["h_over_dp"] * cfg["dp"])
 
 
 def _plot(args) -> int:
@@ -425,6 +256,8 @@ def add_parsers(sub):
     e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     e.add_argument("--out", help="output directory (default runs/<name>_ensemble)")
     e.add_argument("--quiet", action="store_true")
+    e.add_argument("--resume", metavar="DIR", help="go on with the stopped ensemble in DIR "
+                   "from its last complete frame (all it ran with is read from DIR)")
     e.add_argument("--coordinator", metavar="HOST:PORT",
                    help="several processes: the address process 0 listens on (README)")
     e.add_argument("--num-processes", type=int, metavar="P", help="several processes: P")

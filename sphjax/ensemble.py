@@ -182,7 +182,8 @@ def _rows(tree, n):
 
 
 def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
-                      stream=None, mesh=None):
+                      stream=None, mesh=None, start=None, on_checkpoint=None,
+                      stop_requested=None):
     """Run every member of a batched `params` (leading axis B) in one rollout.
 
     The members are laid out over `mesh` (default: every device of every process), padded to a
@@ -197,6 +198,9 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     summary: final_states (host, B members), sharded_states (on the devices, padded rows
     included), local_members (the member indices this process computed), devices, processes,
     reallocations and neighbor_capacity (K at the end).
+    start, on_checkpoint(k, states, nbrs, counters), stop_requested: as rollout.simulate's (a
+    resume's carry of every member; on_checkpoint gets host copies of the B members' states and
+    lists, on every process: let one write).
     """
     n_b = int(jax.tree.leaves(params)[0].shape[0])
     stream = sys.stderr if stream is None else stream  # now: a caller may have replaced it
@@ -222,18 +226,24 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
     # Members do not exclude stray particles: a bad particle in any member stops the batch
     # (single runs exclude, rollout.simulate).
     state0 = initial_state(scene, particles).replace(active=None)
-    states = shard(_stack(state0, n_pad), mesh)
     params = shard(_pad(params, n_pad), mesh)
-    shared = search.allocate(state0.position)  # one member's list, for all of them
-    nbrs = shard(_stack(shared, n_pad), mesh)
     # one-evaluation schemes: each member's rates at t = 0, with the list allocated at its start
     prime = per_device(functools.partial(step.prime, fresh=True))
-    states0, states = states, prime(states, params, nbrs)
-    if on_frame:
-        on_frame(0, _rows(to_host(states), n_b))
-    t_start, first_s, n_realloc = _time.perf_counter(), None, 0
+    first, n_realloc = 1, 0
+    if start is None:
+        states = shard(_stack(state0, n_pad), mesh)
+        shared = search.allocate(state0.position)  # one member's list, for all of them
+        nbrs = shard(_stack(shared, n_pad), mesh)
+        states0, states = states, prime(states, params, nbrs)
+        if on_frame:
+            on_frame(0, _rows(to_host(states), n_b))
+    else:  # the members' carry as the checkpoint kept it, on this mesh
+        states, nbrs = shard(_pad(start["state"], n_pad), mesh), shard(_pad(start["nbrs"], n_pad), mesh)
+        shared = jax.tree.map(lambda a: a[0], start["nbrs"])
+        first, n_realloc = start["frame"] + 1, int(start["counters"].get("reallocations", 0))
+    t_start, first_s = _time.perf_counter(), None
     rate, talk = Rate(scene), progress and rank0
-    for k in range(1, scene.n_frames + 1):
+    for k in range(first, scene.n_frames + 1):
         t0, realloc0 = _time.perf_counter(), n_realloc
         for attempt in range(1, rollout.MAX_REALLOCATIONS + 2):  # read now: one setting
             new, new_nbrs, rep = chunk(states, params, nbrs)
@@ -261,7 +271,7 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
         dt_chunk = _time.perf_counter() - t0
         if first_s is None:
             first_s = dt_chunk
-        rate.add(k, dt_chunk, recompiled=n_realloc > realloc0)
+        rate.add(k - first + 1, dt_chunk, recompiled=n_realloc > realloc0)
         bad = rep["first_bad_step"][:n_b]
         if (bad >= 0).any():
             b = int(np.argmax(bad >= 0))
@@ -274,8 +284,18 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
         states, nbrs = new, new_nbrs
         if on_frame:
             on_frame(k, _rows(to_host(states), n_b))
+        if on_checkpoint:
+            on_checkpoint(k, _rows(to_host(states), n_b), _rows(to_host(nbrs), n_b),
+                          dict(reallocations=n_realloc))
         if talk:
-            show_progress(scene, k, rate, t_start, stream, members=n_b)
+            show_progress(scene, k, rate, t_start, stream, members=n_b, first=first)
+        reason = stop_requested() if stop_requested else None
+        if reason and k < scene.n_frames:
+            if talk:
+                print(file=stream)
+            stop = rollout.Interrupted(f"interrupted at t = {float(np.asarray(to_host(states.time))[0]):.6g} s ({reason})")
+            stop.frame = k
+            raise stop
     if talk:
         print(file=stream)
     wall = _time.perf_counter() - t_start

@@ -158,7 +158,11 @@ class RunWriter:
             t = g["time"][()]
             keep = t <= t_last + 0.5 * float(src.attrs["dt"])  # (a float32 run's t_last)
             self.write_probes(t[keep], {str(n): g[str(n)][()][keep] for n in g.attrs["names"]})
-        self.f.flush()
+        self.f.flush()  # (the XDMF file is written once the file has its own name: `renamed`)
+
+    def renamed(self, path):
+        """The file now lies at `path` (a resume's, renamed over the run.h5 it copied)."""
+        self.path = Path(path)
         write_xdmf(self.path, self.times, self.n)
 
     def close(self, status="complete", exclusions=()):

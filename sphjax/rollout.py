@@ -313,7 +313,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         if on_checkpoint:
             on_checkpoint(k, state, nbrs, exclusions, counters)
         if progress:
-            show_progress(scene, k, rate, t_start, stream, excluded=len(exclusions))
+            show_progress(scene, k, rate, t_start, stream, excluded=len(exclusions), first=first)
         reason = stop_requested() if stop_requested else None
         if reason and k < scene.n_frames:
             if progress:
@@ -384,7 +384,7 @@ class Rate:
         return len(self.recent) * self.steps_per_frame / seconds if seconds > 0 else None
 
 
-def show_progress(scene, k, rate: Rate, t_start, stream, *, excluded=0, members=0):
+def show_progress(scene, k, rate: Rate, t_start, stream, *, excluded=0, members=0, first=1):
     """One \\r-rewritten line: simulated time, frame, steps/s and ETA (`rate`). Until a frame
     has run without compiling there is no rate: the line says "compiling" (with the time so
     far) instead of a NaN rate. members: an ensemble's."""
@@ -395,7 +395,7 @@ def show_progress(scene, k, rate: Rate, t_start, stream, *, excluded=0, members=
         eta = (scene.n_frames - k) * scene.steps_per_frame / steps_per_s
         speed = f"{steps_per_s:,.0f} steps/s  ETA {eta:,.0f} s"
     else:
-        what = "compiling + first frame" if k == 1 else "recompiled after a reallocation"
+        what = "compiling + first frame" if k == first else "recompiled after a reallocation"
         speed = f"{what}: {_time.perf_counter() - t_start:.1f} s"
     line = f"t = {t_sim:.3f}/{t_end:.3f} s  frame {k}/{scene.n_frames}  {speed}"
     if members:

@@ -106,6 +106,20 @@ def resume_config(out: Path, case_arg=None, sets=()):
     return cfg, str(attrs.get("status", ""))
 
 
+def resumable(out: Path, status: str, what: str, done: str) -> bool:
+    """True when the run (or ensemble: `what`) in `out` with this status can go on: one that
+    was killed ("running") or interrupted. A complete one says so (`done`) and is False; one
+    that stopped (unstable, overflow, a failed write) is refused: the same carry would stop
+    there again (a failed write: free space, then resume; its status starts "writing")."""
+    if status == "complete":
+        print(f"{out}: the {what} is complete ({done})", file=sys.stderr)
+        return False
+    if status == "running" or status.startswith(("interrupted", "writing")):
+        return True
+    raise CaseError(f"--resume {out}: the {what} stopped: {status}; a resume would stop there "
+                    f"again: change the case and start a new {what}")
+
+
 def _same(stored: dict, now: dict, what: str) -> None:
     """A one-line refusal naming the first key whose value differs between the run's config
     and `now`'s."""
@@ -116,3 +130,22 @@ def _same(stored: dict, now: dict, what: str) -> None:
         if a != b:
             raise CaseError(f"--resume: {key} = {b!r} in {what}, but the run was made with "
                             f"{key} = {a!r}; start a new run (without --resume) to use it")
+
+
+def resume_members(out: Path):
+    """(cfgs, keys, grid, status) of the ensemble in `out` to resume, from its ensemble.h5:
+    the case's text and overrides, each member's values of the varied keys."""
+    from . import case, io
+
+    path = out / "ensemble.h5"
+    if not path.is_file():
+        raise CaseError(f"--resume {out}: no ensemble.h5 in this directory (nothing to resume)")
+    with io.open_run(path) as f:
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        keys = [str(k) for k in f["ensemble"].attrs["keys"]]
+        grid = f["ensemble/values"][()]
+    given = [o.decode() if isinstance(o, bytes) else str(o) for o in attrs.get("override_list", [])]
+    cfgs = [case.load_text(attrs["case"], [*given, *(f"{k}={float(v)!r}" for k, v in
+                                                      zip(keys, row))], attrs.get("case_source", ""))
+            for row in grid]
+    return cfgs, keys, grid, str(attrs.get("status", ""))

@@ -198,6 +198,9 @@ def make_step(scene, particles, *, axis_name=None):
 
     def step(state: State, params, nbrs):
         state = prime(state, params, nbrs)  # only a lone call's: rollouts prime before the scan
+        entering = None
+        if state.active is not None:  # a state the step did not make (edited, resumed)
+            state, entering = _park_non_finite(state, nf, park, rho0_f)
         nbrs = saved_indices(search.update(state.position, nbrs, axis_name))
         active = state.active
         y = (state.position[:nf], state.velocity[:nf], state.density[:nf])
@@ -210,9 +213,10 @@ def make_step(scene, particles, *, axis_name=None):
         bad = _bad(pos_f, vel_f, rho_f / rho0_f, params.c0,
                    tank=scene.tank, dp=scene.dp)
         if active is not None:
-            bad = bad & active[:nf]  # newly excluded this step
+            bad = (bad & active[:nf]) | entering  # newly excluded this step
             where = dict(x=pos_f[:, 0], y=pos_f[:, 1], speed=jnp.linalg.norm(vel_f, axis=-1),
                          rho_ratio=rho_f / rho0_f)
+            where = {k: jnp.where(entering, jnp.nan, a) for k, a in where.items()}
             active = active.at[:nf].set(active[:nf] & ~bad)
             out = ~active[:nf]  # parked, held still at rho0 (their own rates are discarded)
             pos_f = jnp.where(out[:, None], park, pos_f)
@@ -253,6 +257,26 @@ def make_step(scene, particles, *, axis_name=None):
     step.prime = prime
     step.dt = dt  # scan_steps keeps the time as t0 + k dt with it
     return step
+
+
+def _park_non_finite(state: State, nf: int, park, rho0_f):
+    """(state, entering (Nf,) bool): an active fluid particle that enters the step non-finite
+    (a state this step did not make: edited, resumed from a damaged carry) parked and made
+    inactive before any neighbour sees it, as if excluded at the end of the last step. A
+    finite state passes unchanged, bit for bit."""
+    pos, vel, rho = state.position[:nf], state.velocity[:nf], state.density[:nf]
+    finite = jnp.all(jnp.isfinite(pos), -1) & jnp.all(jnp.isfinite(vel), -1) & jnp.isfinite(rho)
+    entering = state.active[:nf] & ~finite
+    out = entering[:, None]
+    rates = state.rates
+    if rates is not None:
+        rates = tuple(jnp.where(entering.reshape((-1,) + (1,) * (a.ndim - 1)), 0.0, a)
+                      for a in rates)
+    return state.replace(
+        position=state.position.at[:nf].set(jnp.where(out, park, pos)),
+        velocity=state.velocity.at[:nf].set(jnp.where(out, 0.0, vel)),
+        density=state.density.at[:nf].set(jnp.where(entering, rho0_f, rho)),
+        active=state.active.at[:nf].set(state.active[:nf] & finite), rates=rates), entering
 
 
 NEIGHBORS = "neighbors"  # the name of the list's indices for a checkpoint policy (rollout.py)

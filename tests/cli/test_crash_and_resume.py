@@ -131,7 +131,7 @@ def test_a_resume_of_a_finished_run_does_nothing(tmp_path, capsys):
     before = (out / "run.h5").stat().st_mtime_ns
     capsys.readouterr()
     assert main(["run", "--resume", str(out)]) == 0
-    assert "the run is complete (still_tank, t_end = 0.1 s); nothing to resume" in \
+    assert "the run is complete (still_tank, t_end = 0.1 s; nothing to resume)" in \
         capsys.readouterr().err
     assert (out / "run.h5").stat().st_mtime_ns == before
 
