@@ -2,61 +2,74 @@
 [--jacobian auto|ad|fd] [--start auto|case|global] [--refine DP|auto|none] [--horizon T[,T...]]
 [--loss eq26|lsq] [--lr A]
 [--window T] [--landscape N] [--landscape-factor F] [--bounds KEY=LO:HI ...] [--set k=v ...]
-[--out DIR]`. The choices it makes where no flag is given: calibrate/defaults.py."""
+[--out DIR]`, and `sphjax calibrate --resume DIR`: a fit killed on the way, continued from its
+checkpoint in DIR (calibrate/checkpoint.py) to the result it would have had. The choices it
+makes where no flag is given: calibrate/defaults.py; its stages: calibrate/stages.py."""
 from __future__ import annotations
 
+import argparse
+import copy
 import math
 import sys
 from pathlib import Path
 
 from sphjax.case import CaseError
-from sphjax.cli import check_out, fresh_out, write_json  # --out and its files as a run's
+from sphjax.cli import check_out  # --out as a run's
+
+from .stages import FIT_FILES, next_jacobian  # noqa: F401  (calibrate.twin's, the tests')
 
 
-# what a fit writes; an earlier fit's in the folder are cleared (a fit without --landscape
-# showed the earlier one's landscape.png beside its own pictures)
-FIT_FILES = ("calibration.json", "loss_history.png", "fit_vs_observed.png", "landscape.png")
+# the arguments' defaults, filled in by `with_defaults` rather than by argparse, so that the
+# flags a user gave can be told from the rest (--resume takes no other)
+DEFAULTS = dict(case=None, data=None, params="sediment.mu_B,sediment.tau_B", method="lm",
+                iters=30, jacobian="auto", start="auto", refine="auto", horizon=None,
+                loss="eq26", lr=0.1, window=None, landscape=0, landscape_factor=3.0, bounds=[],
+                set=[], out=None)
 
 
 def add_parser(sub):
     c = sub.add_parser("calibrate", help="fit Params (default mu_B, tau_B) to observations")
-    c.add_argument("case", nargs="?", default=None)
-    c.add_argument("--data", required=True, help="observation CSV (calibrate/observations.py) "
+    c.add_argument("case", nargs="?")
+    c.add_argument("--data", help="observation CSV (calibrate/observations.py) "
                    "or a shipped data set: rondon_loose, birnbaum")
-    c.add_argument("--params", default="sediment.mu_B,sediment.tau_B")
-    c.add_argument("--method", default="lm", choices=("lm", "adam"))
-    c.add_argument("--iters", type=int, default=30,
-                   help="iteration cap (LM stops earlier on its own rules)")
-    c.add_argument("--jacobian", default="auto", choices=("auto", "ad", "fd"),
+    c.add_argument("--params", help=f"the Params keys to fit (default {DEFAULTS['params']})")
+    c.add_argument("--method", choices=("lm", "adam"), help="default lm")
+    c.add_argument("--iters", type=int,
+                   help="iteration cap (default 30; LM stops earlier on its own rules)")
+    c.add_argument("--jacobian", choices=("auto", "ad", "fd"),
                    help="LM Jacobian: exact (jacfwd), batched forward differences, or auto: the "
                    "exact one while it agrees with differences")
-    c.add_argument("--start", default="auto", choices=("auto", "case", "global"),
+    c.add_argument("--start", choices=("auto", "case", "global"),
                    help="start from the case's values, or from the best point of a batched "
                    "coarse grid over the bounds (rough costs); auto (default): the grid for up "
                    "to three parameters, unless a fitted parameter is given with --set "
                    "(calibrate/defaults.py)")
-    c.add_argument("--refine", default="auto", metavar="DP|auto|none",
+    c.add_argument("--refine", metavar="DP|auto|none",
                    help="fit at this coarse dp first, then at the case's dp from its optimum; "
                    "auto (default): at sqrt(2) dp when one run at dp is expensive "
                    "(calibrate/defaults.py)")
-    c.add_argument("--horizon", default=None, metavar="T[,T...]",
+    c.add_argument("--horizon", metavar="T[,T...]",
                    help="a curriculum: fit the observations up to T s first (shorter rollouts), "
                    "then up to each next T, then all of them, each from the last optimum")
-    c.add_argument("--loss", default="eq26", choices=("eq26", "lsq"))
-    c.add_argument("--lr", type=float, default=0.1, help="Adam step in log-space")
-    c.add_argument("--window", type=float, default=None, help="truncate gradients every T s")
-    c.add_argument("--landscape", type=int, default=0,
+    c.add_argument("--loss", choices=("eq26", "lsq"))
+    c.add_argument("--lr", type=float, help="Adam step in log-space (default 0.1)")
+    c.add_argument("--window", type=float, help="truncate gradients every T s")
+    c.add_argument("--landscape", type=int,
                    help="N x N grid of the first two params around the fitted values")
-    c.add_argument("--landscape-factor", type=float, default=3.0,
-                   help="the grid spans fitted/F .. fitted*F (log-spaced)")
-    c.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI",
+    c.add_argument("--landscape-factor", type=float,
+                   help="the grid spans fitted/F .. fitted*F (log-spaced; default 3)")
+    c.add_argument("--bounds", action="append", metavar="KEY=LO:HI",
                    help="box for one fitted parameter (default: per law, calibrate/defaults.py "
                         "bounds_for: a flow index [0.5, 1.5], a viscosity 10x either side of "
                         "the start and below half the cap (at least 2x the start), anything "
                         "else 100x)")
-    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    c.add_argument("--out", default=None)
-    c.set_defaults(func=main)
+    c.add_argument("--set", action="append", metavar="KEY=VALUE")
+    c.add_argument("--out")
+    c.add_argument("--resume", metavar="DIR",
+                   help="continue the fit whose checkpoint is in DIR (its --out; "
+                   "calibrate/checkpoint.py) where it stopped, with its own arguments: give no "
+                   "other")
+    c.set_defaults(func=main)   # the flags' defaults: DEFAULTS (`with_defaults`)
 
 
 def parse_bounds(specs, names):
@@ -146,19 +159,6 @@ def check_landscape(n, factor, names):
         raise CaseError(f"--landscape-factor {factor:g}: expected a factor > 1")
 
 
-def next_jacobian(jacobian, why, res, label):
-    """(jacobian, why) for the stage after `label`: once an auto check there chose differences,
-    the later stages (finer dp, longer horizon: rollouts no smoother) start on them too,
-    without another check (the Birnbaum fit's at dp 0.006 took 58 s, a sixth of the fit);
-    an exact Jacobian that agreed is checked again at the next stage."""
-    if jacobian != "auto":
-        return jacobian, why
-    checked = next((h["jacobian"] for h in res["history"] if "check" in h["jacobian"]), None)
-    if checked is None or checked["used"] != "fd":
-        return jacobian, why
-    return "fd", f"auto: the {label} stage's check found {checked['reason']}"
-
-
 def load_observations(data, cfg, loss="eq26"):
     """--data: a CSV file checked against the case (its run, tank and probes, and for eq. 26
     no zero value), or a data set."""
@@ -196,18 +196,73 @@ def load_levels(case_source, cfg, sets, refine, horizons):
             + [(label, level_cfg, None) for label, level_cfg in levels])
 
 
+def with_defaults(args):
+    """The calibrate arguments as a Namespace of DEFAULTS' keys, each given or its default."""
+    filled = {k: getattr(args, k, None) for k in DEFAULTS}
+    return argparse.Namespace(**{k: v if v is not None else copy.copy(DEFAULTS[k])
+                                 for k, v in filled.items()})
+
+
+def given(args):
+    """The arguments a user gave (DEFAULTS' keys), in order."""
+    return [k for k in DEFAULTS if getattr(args, k, None) is not None]
+
+
 def main(args) -> int:
     from sphjax.distributed import cpu_devices
 
     cpu_devices()   # first, before anything starts JAX's backend: a device per core
     import jax
 
-    from sphjax import case, checks, probes
+    from sphjax import runfolder
 
-    from . import defaults, observations, plots, report
-    from .fit import Fit
+    from . import checkpoint, stages
 
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    ck = source = None
+    if args.resume is not None:
+        if not args.resume.strip():
+            raise CaseError("--resume '': expected the directory of the fit to resume")
+        found = checkpoint.for_resume(Path(args.resume), given(args), log)
+        if found is None:
+            return 0   # complete: nothing to do
+        ck, args, source = found
+    else:
+        args = with_defaults(args)
+        if args.data is None:
+            # (argparse's words: --data is not required of `--resume DIR`, whose fit has one)
+            raise CaseError("the following arguments are required: --data; see sphjax "
+                            "calibrate --help")
+        source = args.case
+    with checkpoint.case_source(source, ck.head["case"] if ck else None) as source:
+        plan = prepare(args, source, log)
+    if plan["cfg"]["precision"] == "float64":   # only once the input is known good
+        jax.config.update("jax_enable_x64", True)
+    out = plan["out"]
+    with runfolder.lock(out):  # a second fit (or run) into `out` is refused before it writes
+        if ck is None:
+            if checkpoint.unfinished(out):
+                log(f"note: {out} held the checkpoint of an unfinished fit: this fit replaces "
+                    f"it (--resume {out} would have continued that one)")
+            ck = checkpoint.Checkpoint.new(out, checkpoint.head(args, plan["cfg"]),
+                                           args.jacobian)
+        else:
+            log(f"resuming the fit in {out} " + ck.position(plan["levels"]))
+        ck.save()
+        res, fit = stages.fit_stages(args, plan, ck, log)
+        stages.finish(args, plan, ck, res, fit, log)
+    return 0
+
+
+def prepare(args, source, log):
+    """Everything a fit is made of, validated before any of it runs: dict(names, cfg, obs,
+    bounds, levels, chosen (the defaults' notes), start_mode, out). `source`: the case to load
+    (args.case, or a resumed fit's copy of it)."""
+    from sphjax import case, checks
+
+    from . import defaults
+    from .fit import Fit
+
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     Fit.check_names(names)
     check_numbers(args)
@@ -216,7 +271,7 @@ def main(args) -> int:
     check_landscape(args.landscape, args.landscape_factor, names)
     refine = parse_refine(args.refine)
     sets = list(args.set)
-    cfg = case.load(args.case, sets)
+    cfg = case.load(source, sets)
     obs = load_observations(args.data, cfg, args.loss)
     t_last = float(obs.t.max())  # a fit's runs end at the last observation
     horizons = parse_horizon(args.horizon, t_last)
@@ -225,7 +280,7 @@ def main(args) -> int:
     extra, cap_note = defaults.cap_for(cfg, sets, names)
     if extra:
         sets += extra
-        cfg = case.load(args.case, sets)
+        cfg = case.load(source, sets)
     law_bounds, bounds_note = defaults.bounds_for(cfg, names, bounds)
     bounds = {**law_bounds, **bounds}
     start_mode, start_note = args.start, None
@@ -235,7 +290,7 @@ def main(args) -> int:
     if refine == "auto":
         refine, refine_note = defaults.refine_for(cfg, t_last)
     check_refine(refine, cfg)
-    levels = load_levels(args.case, cfg, sets, refine, horizons)
+    levels = load_levels(source, cfg, sets, refine, horizons)
     chosen = [f"precision {cfg['precision']}"] + [
         x for x in (cap_note, bounds_note, start_note, refine_note) if x]
     log("defaults (calibrate/defaults.py; a flag overrides each): " + "; ".join(chosen))
@@ -251,54 +306,5 @@ def main(args) -> int:
             if warning not in said:
                 said.append(warning)
                 log(warning if level_cfg is cfg else f"{warning} (the {label} stage)")
-    if cfg["precision"] == "float64":   # only once the input is known good
-        jax.config.update("jax_enable_x64", True)
-    out = out or Path(f"runs/{cfg['name']}_calibration")
-    stages, p_init, t_all, start = [], None, 0.0, None
-    jacobian, why = args.jacobian, None
-    for k, (label, level_cfg, horizon) in enumerate(levels):
-        level_obs = observations.until(obs, horizon) if horizon is not None else obs
-        fit = Fit(level_cfg, level_obs, names, loss=args.loss, window=args.window,
-                  bounds=bounds, log=log)
-        log(f"calibrating {', '.join(names)} of {cfg['name']} at {label} "
-            f"({fit.scene.n_fluid} particles, dt {fit.scene.dt:.3g} s) on {len(level_obs)} "
-            f"observations, {args.method}, jacobian {jacobian}{f' ({why})' if why else ''}, "
-            f"{jax.local_device_count()} {jax.default_backend()} device(s)")
-        grid_s = 0.0
-        if start_mode == "global" and k == 0:
-            start = fit.global_start(log=log)
-            p_init, grid_s = start["best"], start["wall_s"]
-        res = fit.run(method=args.method, iters=args.iters, lr=args.lr, jacobian=jacobian,
-                      p_init=p_init, log=log, why=why)
-        res["wall_s"] += grid_s
-        t_all += res["wall_s"]
-        p_init = res["fitted"]
-        stages.append(dict(label=label, dp=fit.scene.dp, horizon=horizon,
-                           observations=len(level_obs), fitted=res["fitted"],
-                           error=res["error"], wall_s=res["wall_s"],
-                           iterations=len(res["history"]), jacobian=jacobian,
-                           pattern_searches=res["pattern_searches"]))
-        jacobian, why = next_jacobian(jacobian, why, res, label)
-    res["defaults"] = chosen
-    res["jacobian"] = args.jacobian   # as asked; each stage's own in res["stages"]
-    if start:
-        res["global_start"] = start
-    if len(stages) > 1:
-        res["stages"], res["wall_s"] = stages, t_all
-    if args.landscape:
-        res["landscape"] = fit.landscape(res["fitted"], factor=args.landscape_factor,
-                                         n=args.landscape, log=log)
-    res["bounds"] = [[math.exp(float(a)), math.exp(float(b))]  # the last stage's box
-                     for a, b in zip(fit.lo, fit.hi)]
-    res["identifiability"] = report.identifiability(names, res["fitted"],
-                                                    res["standard_errors"], res["correlation"],
-                                                    bounds=res["bounds"],
-                                                    started_global=start_mode == "global")
-    fresh_out(out, FIT_FILES)  # only now: a refused or failed fit leaves none
-    write_json(out / "calibration.json", res)
-    plots.all(res, obs, out, observations.units(probes.column_units(cfg["probes"])))
-    for line in res["identifiability"]:
-        log(line)
-    log(f"error {res['error']:.4g} after {len(res['history'])} iterations, "
-        f"{res['wall_s']:.1f} s of fit -> {out}")
-    return 0
+    return dict(names=names, cfg=cfg, obs=obs, bounds=bounds, levels=levels, chosen=chosen,
+                start_mode=start_mode, out=out or Path(f"runs/{cfg['name']}_calibration"))

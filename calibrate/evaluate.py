@@ -64,6 +64,8 @@ class FitUnstable(FitError):
 class Evaluations:
     """A fit's parameters, residuals and compiled evaluations (see the module's docstring)."""
 
+    grown = ()   # (a tuple: `_grow` replaces it, so this default is never shared)
+
     def __init__(self, cfg, obs, names, *, loss="eq26", bounds=None, window=None,
                  capacity_multiplier=None, log=print):
         self.check_names(names)
@@ -99,6 +101,7 @@ class Evaluations:
         # other data at the same times reads its compiled programs back (sphjax.compile_cache)
         self.data = (np.asarray(self.obs_v), np.asarray(self.rw))
         self.traces = 0  # incremented when the residual function is (re)traced
+        self.grown = ()  # the neighbour lists' growth so far ("slots" or "sublists"), in order
         self._compile()
 
     @staticmethod
@@ -193,9 +196,17 @@ class Evaluations:
     def _check(self, aux, what, z):
         """FitUnstable if the evaluation at z ((k,), or a batch (B, k) with aux batched) went
         unstable: its parameters, and the step, time and particle of the first bad step."""
+        where = self.unstable_at(aux, z)
+        if where:
+            raise FitUnstable(f"the rollout at {where[0]} went unstable during the {what}: "
+                              f"{where[1]}; if the fit stepped there, narrow its --bounds")
+
+    def unstable_at(self, aux, z):
+        """None if the evaluation at z (as `_check`'s) stayed stable, else (its parameters, the
+        step, time and particle of its first bad step), as text."""
         unstable = np.asarray(aux["unstable"])
         if not unstable.any():
-            return
+            return None
         m = int(np.argmax(unstable.ravel()))  # the first member that went unstable
         pick = (lambda a: np.asarray(a)[m]) if unstable.ndim else np.asarray
         bad = {k: pick(a) for k, a in aux["first_bad"].items()}
@@ -203,9 +214,7 @@ class Evaluations:
         where = describe_bad(self.scene, self.particles, int(bad["particle"]), step_no,
                              step_no * self.scene.dt, bad["at"])
         p = np.exp(np.asarray(z, float).reshape(-1, len(self.names))[m])
-        at = ", ".join(f"{n} = {v:.4g}" for n, v in zip(self.names, p))
-        raise FitUnstable(f"the rollout at {at} went unstable during the {what}: {where}; if "
-                          f"the fit stepped there, narrow its --bounds")
+        return ", ".join(f"{n} = {v:.4g}" for n, v in zip(self.names, p)), where
 
     # evaluations: each grows the neighbour list and redoes itself on an overflow ------------
     def _compile(self):
@@ -270,17 +279,34 @@ class Evaluations:
             if attempt == GROW_ATTEMPTS:
                 raise FitError(f"neighbour list still overflows at {self.model.capacity} slots: "
                                f"--set neighbors.capacity_multiplier=3")
+            old = self.model.capacity
             if neighbors.sublists_only(aux_of(out)["overflow"]):
-                self.model.grow_sublists()   # the wall rows ran out, not the slots: K stays
+                self._grow("sublists")   # the wall rows ran out, not the slots: K stays
                 self.log(f"  the list's wall sub-lists ran out: grown to "
                          f"{neighbors.describe(self.model.nbrs0)}, evaluation redone (compiles "
                          f"again)")
             else:
-                old = self.model.capacity
-                self.capacity_multiplier *= GROW
-                self.model.allocate(self.capacity_multiplier)
+                self._grow("slots")
                 self.log(f"  neighbour list overflowed: {old} -> {self.model.capacity} slots per "
                          f"particle, evaluation redone (compiles again)")
+            self._compile()
+
+    def _grow(self, kind):
+        """One growth of the neighbour lists: "slots" (K x GROW) or "sublists" (their rows)."""
+        if kind == "sublists":
+            self.model.grow_sublists()
+        else:
+            self.capacity_multiplier *= GROW
+            self.model.allocate(self.capacity_multiplier)
+        self.grown += (kind,)
+
+    def regrow(self, grown):
+        """The growth of an interrupted fit's lists (`grown`), redone before it resumes: the
+        same lists give the same programs, so the same sums (a list grown anew, on the first
+        overflow after the resume, would not be the same at the iterates before it)."""
+        for kind in grown:
+            self._grow(kind)
+        if grown:
             self._compile()
 
     def _res(self, z):
@@ -303,6 +329,7 @@ class Evaluations:
         which LM rejects)."""
         r, (pred, aux) = self._res(z)
         self._trial = (r, pred)   # the residual at the new point, once LM accepts it
+        self._trial_unstable = self.unstable_at(aux, z)   # (its log line, when LM rejects it)
         return jnp.where(jnp.asarray(aux["unstable"]), jnp.inf, 0.5 * jnp.sum(r * r))
 
     def _jvp(self, z, v):

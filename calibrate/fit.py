@@ -4,8 +4,10 @@ or chosen between them as the fit goes: calibrate/jacobian.py; a derivative-free
 where it runs out of steps) or Adam (its gradient by
 forward mode up to FORWARD_GRAD_MAX parameters, by reverse mode, jax.value_and_grad, above),
 with the Gauss-Newton covariance at the optimum, a global first guess on a vmapped grid
-(`global_start`) and a loss landscape. The evaluations it calls (residuals, Jacobians,
-gradients, each redone on a neighbour-list overflow) are calibrate/evaluate.py's.
+(`global_start`) and a loss landscape (both calibrate/grids.py's). The evaluations it calls
+(residuals, Jacobians, gradients, each redone on a neighbour-list overflow) are
+calibrate/evaluate.py's. Its loop state can be saved at every iteration and the loop started
+from it again (`Fit.run`'s save and resume: calibrate/checkpoint.py).
 
 Parameters are fitted in log-space, z = log p, and every step is projected back into the box
 [log lo, log hi] (default bounds [p0 / 100, 100 p0]). (A sigmoid map onto the box was tried
@@ -22,7 +24,8 @@ import numpy as np
 from sphjax.case import CaseError
 
 from . import jacobian as jac_mod, optim
-from .evaluate import FORWARD_GRAD_MAX, Evaluations, FitError
+from .evaluate import FORWARD_GRAD_MAX, FitError
+from .grids import Grids
 
 __all__ = ["Fit", "FitError", "FORWARD_GRAD_MAX"]
 
@@ -34,6 +37,10 @@ BROYDEN = 4  # accepted steps on rank-1 updates between computed Jacobians
 # rejected five steps from the coarse optimum (0.368) where a point 13 % lower in both
 # parameters scored 0.329
 PATTERN_STEPS = (0.2, 0.1)
+# the state of Fit.run's loop at the top of an iteration, as `save` gets it and `resume` takes it
+# (wall_s: the seconds of fit so far; the rest are the loop's own variables, see Fit.run)
+LOOP = ("it", "z", "z_start", "state", "J", "updated", "small", "single", "rejected", "pred0",
+        "hist", "patterns", "n_grad", "n_fwd", "n_fd", "mode", "checked_at", "took_all", "wall_s")
 
 
 def pattern_points(z, step):
@@ -47,39 +54,8 @@ def pattern_points(z, step):
     return z[None] + step * dirs
 
 
-class Fit(Evaluations):
+class Fit(Grids):
     """A fit of `names` (Params keys) to `obs`; Fit(cfg, obs, names, ...) as Evaluations."""
-
-    # the first guess -----------------------------------------------------------------------
-    def global_start(self, n=None, batch=8, log=None):
-        """The best point of a coarse grid over the log-bounds: n points per parameter at the
-        centres of n equal log-cells (n = 4 for up to two parameters, 3 for three, 2 beyond),
-        evaluated as batched rollouts of `batch` members. Returns dict(best, error, points,
-        errors) (NaN where a member went unstable)."""
-        log = log or self.log
-        k = len(self.names)
-        n = n or {1: 6, 2: 4, 3: 3}.get(k, 2)
-        lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
-        axes = [lo[i] + (hi[i] - lo[i]) * (np.arange(n) + 0.5) / n for i in range(k)]
-        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, k)
-        errs = np.full(len(pts), np.nan)
-        t0 = time.perf_counter()
-        for s in range(0, len(pts), batch):
-            zs = pts[s:s + batch]
-            zs_full = np.concatenate([zs, np.repeat(zs[-1:], batch - len(zs), 0)])  # one shape
-            errs[s:s + len(zs)] = self._errors(zs_full)[:len(zs)]
-            done = time.perf_counter() - t0
-            left = done / (s + len(zs)) * (len(pts) - s - len(zs))
-            log(f"global start: {s + len(zs)}/{len(pts)} grid points, best error "
-                f"{np.nanmin(errs, initial=np.inf):.4g}, {done:.0f} s, ETA {left:.0f} s")
-        if not np.any(np.isfinite(errs)):
-            raise FitError("global start: every grid point went unstable: narrow the bounds")
-        i = int(np.nanargmin(errs))
-        best = np.exp(pts[i])
-        log("global start: best grid point " + ", ".join(
-            f"{nm} = {v:.4g}" for nm, v in zip(self.names, best)) + f" (error {errs[i]:.4g})")
-        return dict(best=best.tolist(), error=float(errs[i]), points=np.exp(pts).tolist(),
-                    errors=errs.tolist(), wall_s=time.perf_counter() - t0)
 
     # the fit ---------------------------------------------------------------------------
     def _choose(self, z, log, J_ad=None):
@@ -108,7 +84,7 @@ class Fit(Evaluations):
                                                           check=cmp["columns"])
 
     def run(self, *, method="lm", iters=30, p_init=None, lr=0.1, tol=1e-6, ftol=FTOL, log=None,
-            jacobian="auto", broyden=BROYDEN, why=None):
+            jacobian="auto", broyden=BROYDEN, why=None, save=None, resume=None):
         """jacobian (LM only): "ad" (jax.jacfwd through the rollout), "fd" (batched forward
         differences) or "auto": both at the start, the exact one while they agree, re-checked
         whenever LM rejects a step; once they disagree, differences for the rest of the fit.
@@ -120,7 +96,13 @@ class Fit(Evaluations):
         cost by less than ftol (relative) each, a rejected step (with a computed Jacobian) whose
         model promised less than ftol (`optim.stalled`), MAX_REJECTED rejections in a row (after
         a `pattern_search` that found no lower point: one that does moves LM there, on a new
-        Jacobian), or the iteration cap."""
+        Jacobian), or the iteration cap. A trial step whose rollout goes unstable costs inf: it is
+        rejected (its record says where it went unstable) and LM goes on with more damping; an
+        unstable start, accepted point or Jacobian stops the fit (FitUnstable).
+        save(loop): called at the top of every iteration with the loop's state ({name: value}
+        for the names of LOOP), e.g. to write a checkpoint (calibrate/checkpoint.py); resume:
+        such a state (of a fit with the same arguments and lists grown as `regrow` redoes),
+        from which the loop goes on as it would have: the same iterates, to the bit."""
         log = log or self.log
         z = self.to_z(p_init if p_init is not None else
                       [float(getattr(self.params, f)) for f in self.fields])
@@ -166,7 +148,20 @@ class Fit(Evaluations):
         stop = f"iteration cap ({iters})"
         took_all = []
         patterns = []  # the pattern searches LM fell back on (pattern_search)
-        for it in range(iters):
+        it0 = 0
+        if resume is not None:
+            (it0, z, z_start, state, J, updated, small, single, rejected, pred0, hist, patterns,
+             n_grad, n_fwd, n_fd, mode, checked_at, took_all, wall) = (resume[k] for k in LOOP)
+            t0 -= wall
+            if single is not None:   # (LM) the residuals at z, as each iteration leaves them
+                r, pred = single
+            log(f"resumed at iteration {it0} (of at most {iters}) from " + ", ".join(
+                f"{n} = {v:.5g}" for n, v in zip(self.names, np.exp(np.asarray(z, float)))))
+        for it in range(it0, iters):
+            if save is not None:   # the state this iteration starts from
+                save(dict(zip(LOOP, (it, z, z_start, state, J, updated, small, single, rejected,
+                                     pred0, hist, patterns, n_grad, n_fwd, n_fd, mode, checked_at,
+                                     took_all, time.perf_counter() - t0))))
             t_it = time.perf_counter()
             rec_j = None
             if method == "lm":
@@ -198,6 +193,10 @@ class Fit(Evaluations):
                 computed = not updated   # J computed (exact or differences), not updated
                 z_new, state, accepted = update(r, J, state, z, self._cost)
                 n_fwd += 1
+                unstable = None if bool(accepted) else self._trial_unstable
+                if unstable:
+                    log(f"  the trial step to {unstable[0]} went unstable ({unstable[1]}): "
+                        f"rejected, LM goes on with more damping")
                 # the accepted trial's single run is the residual at the new point: a batch's
                 # centre run differs from it by float32 reduction order, which on a chaotic
                 # rollout moved the Rondon cost by 0.01 and made LM reject sound trials
@@ -216,7 +215,7 @@ class Fit(Evaluations):
                 n_grad += 1
                 r = self.rw * (pred - self.obs_v)
                 z_new, state = update(grad, state, z)
-                accepted = True
+                accepted, unstable = True, None
             pred0 = pred if pred0 is None else pred0
             cost = float(0.5 * r @ r)
             rec = dict(iter=it, error=self.error(r), cost=cost,
@@ -225,6 +224,8 @@ class Fit(Evaluations):
                        jacobian=(rec_j or dict(used=mode, reason="kept: the Jacobian at this "
                                                "point, after a rejected step"))
                        if method == "lm" else dict(used="ad", reason="adam: " + self.gradient_mode))
+            if unstable:
+                rec["trial_unstable"] = f"at {unstable[0]}: {unstable[1]}"
             hist.append(rec)
             took = time.perf_counter() - t_it
             took_all.append(took)
@@ -357,27 +358,3 @@ class Fit(Evaluations):
         corr = cov / np.outer(se, se) if np.all(se > 0) else np.full((k, k), np.nan)
         return dict(standard_errors=se.tolist(), covariance=cov.tolist(),
                     correlation=corr.tolist(), sigma2=sigma2)
-
-    def landscape(self, centre, factor=3.0, n=5, log=print):
-        """The error (eq. 26, or the RMS residual for loss='lsq') on an n x n log grid of the
-        first two parameters, centre / factor .. centre * factor: one vmapped forward run per
-        row of n members (the fit's batched rollout, so a row shares the compiled program of the
-        finite-difference Jacobians when n = k + 1), progress after each.
-        Returns dict(values_0, values_1, error[n][n]) as lists: NaN where a member's rollout
-        went unstable or gave no finite error (each is named in the log)."""
-        c = np.asarray(centre, float)
-        g0 = np.geomspace(c[0] / factor, c[0] * factor, n)
-        g1 = np.geomspace(c[1] / factor, c[1] * factor, n)
-        e = np.empty((n, n))
-        t0 = time.perf_counter()
-        for i, p0 in enumerate(g0):
-            zs = np.log(np.array([[p0, p1, *c[2:]] for p1 in g1]))
-            e[i] = self._errors(zs)
-            for p1 in g1[np.isnan(e[i])]:
-                log(f"landscape: no error at {self.names[0]} = {p0:.4g}, {self.names[1]} = "
-                    f"{p1:.4g} (the rollout went unstable)")
-            done = time.perf_counter() - t0
-            log(f"landscape row {i + 1}/{n} ({self.names[0]} = {p0:.4g}): min error "
-                f"{np.nanmin(e[i], initial=np.inf):.4g}, {done:.0f} s, "
-                f"ETA {done / (i + 1) * (n - i - 1):.0f} s")
-        return dict(values_0=g0.tolist(), values_1=g1.tolist(), error=e.tolist())

@@ -96,12 +96,8 @@ def resume_config(out: Path, case_arg=None, sets=()):
     if case_arg is not None or sets:
         _same(stored, case.load(case_arg or source or None, given + list(sets)),
               "the CASE and --set given with --resume (on top of the run's own --set)")
-    elif source and (Path(source).is_file() or not Path(source).is_absolute()):
-        try:
-            now = case.load(source, given)
-        except CaseError as e:
-            raise CaseError(f"--resume {out}: the run's case {source} is refused now: {e}") from None
-        _same(stored, now, f"the case file {source} (changed since the run started)")
+    else:
+        _unchanged(out, attrs, given)
     cfg = case.load_text(attrs["case"], given, source)
     return cfg, str(attrs.get("status", ""))
 
@@ -118,6 +114,22 @@ def resumable(out: Path, status: str, what: str, done: str) -> bool:
         return True
     raise CaseError(f"--resume {out}: the {what} stopped: {status}; a resume would stop there "
                     f"again: change the case and start a new {what}")
+
+
+def _unchanged(out: Path, attrs: dict, given: list) -> None:
+    """Refused in one line when the case file a run (or an ensemble) in `out` was made from
+    (`case_source`: a path, or a packaged case's name) reads otherwise now; a file no longer
+    there is not asked."""
+    from . import case
+
+    source = attrs.get("case_source", "")
+    if not source or (Path(source).is_absolute() and not Path(source).is_file()):
+        return
+    try:
+        now = case.load(source, given)
+    except CaseError as e:
+        raise CaseError(f"--resume {out}: the run's case {source} is refused now: {e}") from None
+    _same(case.of_run(attrs), now, f"the case file {source} (changed since the run started)")
 
 
 def _same(stored: dict, now: dict, what: str) -> None:
@@ -145,6 +157,7 @@ def resume_members(out: Path):
         keys = [str(k) for k in f["ensemble"].attrs["keys"]]
         grid = f["ensemble/values"][()]
     given = [o.decode() if isinstance(o, bytes) else str(o) for o in attrs.get("override_list", [])]
+    _unchanged(out, attrs, given)
     cfgs = [case.load_text(attrs["case"], [*given, *(f"{k}={float(v)!r}" for k, v in
                                                       zip(keys, row))], attrs.get("case_source", ""))
             for row in grid]
