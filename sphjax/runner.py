@@ -92,7 +92,9 @@ def run_case(cfg, out: Path, *, progress=True, resume=False) -> dict:
               f"{cfg['dt_margin']}: dt is that fraction of the bound at t = 0)", file=sys.stderr)
     summary.update(plot_dir(out, cfg))
     write_json(out / "summary.json", summary)
-    print(f"{summary['steps']} steps in {summary['wall_s']:.1f} s ({_rate(summary)})",
+    resumed = (f" (resumed after frame {summary['resumed_from_frame']}: {summary['steps_run']} "
+               f"of its {summary['steps']} steps)" if resume else "")
+    print(f"{summary['steps_run']} steps in {summary['wall_s']:.1f} s{resumed} ({_rate(summary)})",
           file=sys.stderr)
     if "martin_moyce_front_error" in summary:
         print(f"Martin & Moyce eq. 26 error: front {_percent(summary['martin_moyce_front_error'])} "

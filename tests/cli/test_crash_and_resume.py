@@ -170,3 +170,27 @@ def test_two_runs_into_one_folder_the_second_is_refused_and_changes_nothing(tmp_
     assert proc.returncode == 0, err
     with h5py.File(out / "run.h5") as f:
         assert f.attrs["status"] == "complete" and "lab_gate" in f.attrs["case_source"]
+
+
+def test_a_resumed_runs_probes_equal_an_uninterrupted_runs(tmp_path, capsys):
+    """Gauges and sensors (every step's samples, kept every k-th): the samples of the frame a
+    kill cut off are left out, and the resume's probes.csv equals the uninterrupted run's."""
+    args = ["dam_break_lobovsky", "--set", "dp=0.04", "--set", "t_end=0.3", "--quiet"]
+    ref, out = tmp_path / "uninterrupted", tmp_path / "killed"
+    assert main(["run", *args, "--out", str(ref)]) == 0
+    proc = _start(["run", *args, "--out", str(out)])
+    _wait_for_frame(out, 3, proc)
+    proc.kill()
+    proc.wait()
+    probes = io.read_run(out / "run.h5")["probes"]
+    frames = checkpoint.frame_of(out) + 1
+    with io.open_run(out / "run.h5") as f:
+        t_last, dt = f["time"][frames - 1], f.attrs["dt"]  # (t_last: float32, as the run's)
+    assert abs(probes["time"][-1] - t_last) < 0.5 * dt  # up to the last complete frame
+    capsys.readouterr()
+    assert main(["run", "--resume", str(out), "--quiet"]) == 0
+    assert "(resumed after frame" in capsys.readouterr().err
+    assert (out / "probes.csv").read_text() == (ref / "probes.csv").read_text()
+    with h5py.File(ref / "run.h5") as a, h5py.File(out / "run.h5") as b:
+        for name in a["probes"]:
+            assert np.array_equal(a["probes"][name][()], b["probes"][name][()]), name
