@@ -227,7 +227,10 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     the carry to resume from (checkpoint.save). stop_requested() -> a reason or None, asked
     after each frame: a reason ends the run there with Interrupted (a signal's handler sets it).
 
-    Returns a summary dict (steps, wall time, particle-steps/s, worst dt ratio, reallocations).
+    Returns a summary dict (steps, wall time, particle-steps/s, worst dt ratio, reallocations):
+    the rate counts the frames that ran compiled programs only, so neither the first frame
+    (first_chunk_s, compilation included) nor a frame whose list was reallocated
+    (reallocation_s in all: its chunk run twice, the second time compiled anew) is in it.
     Raises Unstable (its subclass Overflow: a neighbour list that cannot be made to fit);
     frames already handed to on_frame are kept by the caller.
     nbrs: a neighbour list to start from (default: allocated from the initial state).
@@ -261,7 +264,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
     first = 1 if start is None else start["frame"] + 1
     n_realloc, worst_ratio, compile_s = counters["reallocations"], counters["worst_dt_ratio"], None
     t_start = _time.perf_counter()
-    run_s = 0.0
+    run_s, realloc_s, timed_frames = 0.0, 0.0, 0  # (the rate: frames that ran compiled code)
     rate = Rate(scene)
     for k in range(first, scene.n_frames + 1):
         t0, realloc0 = _time.perf_counter(), n_realloc
@@ -286,8 +289,11 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         dt_chunk = _time.perf_counter() - t0
         if compile_s is None:
             compile_s = dt_chunk
+        elif n_realloc > realloc0:  # redone on a larger list, which compiled again
+            realloc_s += dt_chunk
         else:
             run_s += dt_chunk
+            timed_frames += 1
         rate.add(k - first + 1, dt_chunk, recompiled=n_realloc > realloc0)
         if bad_step >= 0 and "excluded" not in rep:
             if on_probes:  # the steps before the bad one are kept
@@ -322,12 +328,13 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             stop.frame, stop.exclusions = k, list(exclusions)
             raise stop
     n_steps = scene.n_frames * scene.steps_per_frame
-    timed_steps = max((scene.n_frames - first) * scene.steps_per_frame, 1)  # after the first
+    timed_steps = timed_frames * scene.steps_per_frame
     if progress:
         print(file=stream)
     return dict(
         steps=n_steps, steps_run=(scene.n_frames - first + 1) * scene.steps_per_frame,
         wall_s=_time.perf_counter() - t_start, first_chunk_s=compile_s,
+        reallocation_s=realloc_s,  # the frames that reallocated: their chunk redone, compiled
         particle_steps_per_s=(scene.n_fluid * timed_steps / run_s) if run_s > 0 else float("nan"),
         resumed_from_frame=None if start is None else start["frame"],
         worst_dt_ratio=worst_ratio, reallocations=n_realloc,
