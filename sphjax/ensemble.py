@@ -251,8 +251,9 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
             if not rep["overflow"].any():
                 break
             worst = int(np.argmax(rep["occupancy"]))
-            if attempt > rollout.MAX_REALLOCATIONS:
-                raise rollout.overflow_stop(scene, k, shared, attempt - 1, member=worst)
+            if attempt > rollout.MAX_REALLOCATIONS or n_realloc >= rollout.MAX_RUN_REALLOCATIONS:
+                raise rollout.overflow_stop(scene, k, shared, attempt - 1, member=worst,
+                                            run_total=n_realloc)
             # one member's list for all (each rebuilds from it where it has moved past the skin),
             # grown as a single run grows its own (NeighborSearch.grow), from what ran out in any
             # member: only the sub-lists when K and the cell list were enough

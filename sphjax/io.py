@@ -156,7 +156,8 @@ class RunWriter:
             g = src["probes"]
             t = g["time"][()]
             keep = t <= t_last + 0.5 * float(src.attrs["dt"])  # (a float32 run's t_last)
-            self.write_probes(t[keep], {str(n): g[str(n)][()][keep] for n in g.attrs["names"]})
+            self.write_probes(t[keep], {str(n): g[str(n)][:len(t)][keep]  # (a cut-off write:
+                                        for n in g.attrs["names"]})       # longer than /time)
         self.f.flush()  # (the XDMF file is written once the file has its own name: `renamed`)
 
     def renamed(self, path):
@@ -173,11 +174,16 @@ class RunWriter:
     def abandon(self, status: str):
         """Close after a failed write, as far as the disk lets it: the status, then the file;
         what fails here is left (the frames before are on disk, /time counts them)."""
-        for act in (lambda: self.f.attrs.modify("status", status), self.f.close):
-            try:
-                act()
-            except (OSError, RuntimeError, ValueError):
-                pass
+        abandon(self.f, status)
+
+
+def abandon(f, status: str) -> None:
+    """A writer's file `f` closed after a failed write (RunWriter.abandon, EnsembleWriter's)."""
+    for act in (lambda: f.attrs.modify("status", status), f.close):
+        try:
+            act()
+        except (OSError, RuntimeError, ValueError):
+            pass
 
 
 def _overrides(cfg) -> dict:
@@ -285,7 +291,7 @@ def _read(f) -> dict:
         out["position"] = np.where(gone[..., None], np.nan, out["position"])
     if "probes" in f:  # a killed run (still "running") may hold the cut-off frame's samples
         t_last = float(out["time"][-1]) if frames else 0.0
-        cut = out["attrs"].get("status") == "running"
+        cut = frames > 0 or out["attrs"].get("status") == "running"
         out["probes"] = _read_probes(f["probes"], t_last + 0.5 * float(f.attrs.get("dt", 0.0))
                                      if cut else np.inf)
     return out
@@ -296,7 +302,7 @@ def _read_probes(g, t_max: float) -> dict:
     "kinds", "units": {name: str}, "attrs": the group's attributes}: the samples up to t_max
     (a killed run's: its last complete frame)."""
     names = [str(n) for n in g.attrs["names"]]
-    t = g["time"][()]
+    t = g["time"][()]  # (a probe cut off in its write may hold more rows: /probes/time counts)
     keep = int(np.searchsorted(t, t_max, side="right"))
     return dict(time=t[:keep], series={n: g[n][:keep] for n in names}, names=names,
                 kinds={n: str(g[n].attrs["kind"]) for n in names},
@@ -311,6 +317,7 @@ class EnsembleWriter:
     /time last: its length is the number of complete frames)."""
 
     def __init__(self, path, scene, particles, cfg, keys, values, c0s, version: str):
+        self.path = Path(path)
         self.f = h5py.File(path, "w", libver="latest")
         self.times = []
         n, b = scene.n_total, len(values)
@@ -332,6 +339,7 @@ class EnsembleWriter:
         self.f.swmr_mode = True
         self.f.flush()
 
+    @_guarded
     def write(self, states):
         rho = np.asarray(states.density, np.float64)
         p = np.stack([np.asarray(eos.pressure(r, self.rho0, c)) for r, c in zip(rho, self.c0s)])
@@ -356,6 +364,9 @@ class EnsembleWriter:
         start."""
         for k in range(frames):
             self._frame({name: src[name][:, k] for name in FIELDS}, float(src["time"][k]))
+
+    def abandon(self, status: str):
+        abandon(self.f, status)
 
     def close(self, status="complete"):
         self.f.attrs.modify("status", status)

@@ -263,6 +263,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         exclusions[:] = start["exclusions"]
     first = 1 if start is None else start["frame"] + 1
     n_realloc, worst_ratio, compile_s = counters["reallocations"], counters["worst_dt_ratio"], None
+    counters_at_start = n_realloc
     t_start = _time.perf_counter()
     run_s, realloc_s, timed_frames = 0.0, 0.0, 0  # (the rate: frames that ran compiled code)
     rate = Rate(scene)
@@ -335,6 +336,7 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         steps=n_steps, steps_run=(scene.n_frames - first + 1) * scene.steps_per_frame,
         wall_s=_time.perf_counter() - t_start, first_chunk_s=compile_s,
         reallocation_s=realloc_s,  # the frames that reallocated: their chunk redone, compiled
+        session_reallocations=n_realloc - counters_at_start,  # (reallocations: the whole run's)
         particle_steps_per_s=(scene.n_fluid * timed_steps / run_s) if run_s > 0 else float("nan"),
         resumed_from_frame=None if start is None else start["frame"],
         worst_dt_ratio=worst_ratio, reallocations=n_realloc,

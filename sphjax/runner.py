@@ -35,6 +35,7 @@ def run_case(cfg, out: Path, *, progress=True, resume=False) -> dict:
     writer = io.RunWriter(path, scene, particles, cfg, params, __version__)
     if resume:
         with io.open_run(out / "run.h5") as src:
+            _check_frames(src, start, out / "run.h5")
             writer.copy_from(src, start["frame"] + 1)
         os.replace(path, out / "run.h5")   # (the open file goes on under its new name)
         writer.renamed(out / "run.h5")
@@ -116,15 +117,28 @@ def _resume_start(out: Path, scene, particles) -> dict:
     return checkpoint.load(out, template)
 
 
+def _check_frames(src, start: dict, path: Path) -> None:
+    """The file holds the carry's frame, at its time: a kill cannot part them (the frame is
+    written before its carry), a power cut before the file reached the disk can."""
+    frame, n = start["frame"], src["time"].shape[0]
+    t = float(start["state"].time.reshape(-1)[0])
+    if n <= frame or abs(float(src["time"][frame]) - t) > 1e-6 * max(1.0, abs(t)):
+        raise CaseError(f"--resume: {path} holds {n} complete frame(s), but resume.npz is the "
+                        f"carry of frame {frame} (t = {t:.6g} s): the two do not match (a power "
+                        f"cut before the file reached the disk?); start the run again")
+
+
 def _rate(summary) -> str:
     """The rate after the first frame, or why there is none: a run of one frame has no frame
     that ran without compiling (rollout.simulate's rate is then NaN)."""
     rate, first = summary["particle_steps_per_s"], summary["first_chunk_s"]
+    if first is None:  # a resume of a run killed after its last frame: nothing left to run
+        return "no step left to run"
     if not math.isfinite(rate):
         return (f"no particle-steps/s: the rate needs more than one frame, as the first "
                 f"includes compilation: {first:.1f} s")
     realloc = summary.get("reallocation_s", 0.0)
-    extra = (f"; left out too, {summary['reallocations']} reallocation(s): {realloc:.1f} s, "
+    extra = (f"; left out too, {summary['session_reallocations']} reallocation(s): {realloc:.1f} s, "
              f"their chunks redone and compiled again" if realloc > 0 else "")
     return (f"{rate:.3g} fluid particle-steps/s after the first frame, which includes "
             f"compilation: {first:.1f} s{extra}")
@@ -177,20 +191,32 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True, resume=False) ->
                                        [c["c0"] for c in cfgs], __version__)
             if resume:
                 with io.open_run(out / "ensemble.h5") as src:
+                    _check_frames(src, start, out / "ensemble.h5")
                     writer.copy_from(src, start["frame"] + 1)
                 os.replace(path, out / "ensemble.h5")
+                writer.path = out / "ensemble.h5"
                 print(f"resuming every member at frame {start['frame']} of {scene.n_frames}",
                       file=sys.stderr)
 
         def save(k, states, nbrs, counters):
             if rank == 0:
-                checkpoint.save(out, k, states, nbrs, counters=counters)
+                try:
+                    checkpoint.save(out, k, states, nbrs, counters=counters)
+                except OSError as e:
+                    raise io.OutputError(f"writing {out / checkpoint.NAME} after frame {k} "
+                                         f"failed: {e}") from None
 
         try:  # on_frame on every process: the frame is gathered from all of them
             summary = ensemble.simulate_ensemble(
                 scene, particles, params, progress=progress, start=start, on_checkpoint=save,
                 on_frame=lambda k, s: writer and writer.write(s),
                 stop_requested=getattr(signals, "requested", None))
+        except io.OutputError as e:  # as a run's: exit 4, the frames kept, resumable
+            writer.abandon(str(e))
+            print(f"\nerror: {e}. The {len(writer.times)} complete frame(s) are kept in "
+                  f"{out / 'ensemble.h5'}; free space, then `sphjax ensemble --resume {out}`",
+                  file=sys.stderr)
+            raise SystemExit(4)
         except rollout.Unstable as e:  # as a run stops: one line, exit 3, the frames kept
             b = e.member
             named = ", ".join(f"{k} = {v:g}" for k, v in zip(keys, grid[b]))
@@ -205,33 +231,33 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True, resume=False) ->
             print(f"\nerror: {message}{kept}", file=sys.stderr)
             raise SystemExit(3)
         except (rollout.Interrupted, KeyboardInterrupt) as e:
-            why = str(e) or f"interrupted ({signals.reason}; the frame in progress dropped)"
+            why = str(e) or (f"interrupted ({getattr(signals, 'reason', None) or 'SIGINT'}; "
+                             f"the frame in progress dropped)")
             if writer:
                 writer.close(status=why)
             print(f"\n{why}: the complete frames are kept in {out / 'ensemble.h5'}; go on "
                   f"with `sphjax ensemble --resume {out}`", file=sys.stderr)
-            raise SystemExit(signals.exit_code)
+            raise SystemExit(getattr(signals, "exit_code", 130))
         except Exception as e:
             if writer:
                 writer.close(status=str(e))
             raise
-    if rank == 0:
+        for key in ("final_states", "sharded_states"):
+            summary.pop(key)
+        local = summary.pop("local_members")
+        if rank > 0:
+            print(f"process {rank} of {jax.process_count()}: members {local} done in "
+                  f"{summary['wall_s']:.1f} s; process 0 writes {out}", file=sys.stderr)
+            return summary
+        writer.close()
         (out / checkpoint.NAME).unlink(missing_ok=True)
-    for key in ("final_states", "sharded_states"):
-        summary.pop(key)
-    local = summary.pop("local_members")
-    if rank > 0:
-        print(f"process {rank} of {jax.process_count()}: members {local} done in "
-              f"{summary['wall_s']:.1f} s; process 0 writes {out}", file=sys.stderr)
+        summary.update(_ensemble_pictures(cfgs[0], out))
+        summary.update(keys=keys, values=grid.tolist())
+        write_json(out / "ensemble.json", summary)
+        print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
+              f"(first chunk, with compilation: {summary['first_chunk_s'] or 0:.1f} s); process 0 ran "
+              f"members {local}", file=sys.stderr)
         return summary
-    writer.close()
-    summary.update(_ensemble_pictures(cfgs[0], out))
-    summary.update(keys=keys, values=grid.tolist())
-    write_json(out / "ensemble.json", summary)
-    print(f"{len(cfgs)} members in {summary['wall_s']:.1f} s on {summary['devices']} device(s) "
-          f"(first chunk, with compilation: {summary['first_chunk_s']:.1f} s); process 0 ran "
-          f"members {local}", file=sys.stderr)
-    return summary
 
 
 def _ensemble_pictures(cfg, out: Path) -> dict:
