@@ -336,7 +336,8 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
         steps=n_steps, steps_run=(scene.n_frames - first + 1) * scene.steps_per_frame,
         wall_s=_time.perf_counter() - t_start, first_chunk_s=compile_s,
         reallocation_s=realloc_s,  # the frames that reallocated: their chunk redone, compiled
-        session_reallocations=n_realloc - counters_at_start,  # (reallocations: the whole run's)
+        # in this process (`reallocations`: the whole run's, its resumes' included)
+        reallocations_here=n_realloc - counters_at_start,
         particle_steps_per_s=(scene.n_fluid * timed_steps / run_s) if run_s > 0 else float("nan"),
         resumed_from_frame=None if start is None else start["frame"],
         worst_dt_ratio=worst_ratio, reallocations=n_realloc,

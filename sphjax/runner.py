@@ -138,7 +138,7 @@ def _rate(summary) -> str:
         return (f"no particle-steps/s: the rate needs more than one frame, as the first "
                 f"includes compilation: {first:.1f} s")
     realloc = summary.get("reallocation_s", 0.0)
-    extra = (f"; left out too, {summary['session_reallocations']} reallocation(s): {realloc:.1f} s, "
+    extra = (f"; left out too, {summary['reallocations_here']} reallocation(s): {realloc:.1f} s, "
              f"their chunks redone and compiled again" if realloc > 0 else "")
     return (f"{rate:.3g} fluid particle-steps/s after the first frame, which includes "
             f"compilation: {first:.1f} s{extra}")
