@@ -92,7 +92,8 @@ def test_sigkill_at_random_moments_keeps_every_complete_frame_and_resume_is_bit_
         raw, status = _frames(out / "run.h5")
         n = len(raw["time"])
         assert status == "running"  # killed: never closed
-        assert n >= target + 1 and n == checkpoint.frame_of(out) + 1
+        # the carry follows its frame: a kill between the two leaves it one frame behind
+        assert n >= target + 1 and n - (checkpoint.frame_of(out) + 1) in (0, 1)
         _same_as_reference(raw, reference, n)
         if mid_write:  # the cut-off frame's fields are on disk, one row past /time
             with io.open_run(out / "run.h5") as f:
@@ -183,9 +184,8 @@ def test_a_resumed_runs_probes_equal_an_uninterrupted_runs(tmp_path, capsys):
     proc.kill()
     proc.wait()
     probes = io.read_run(out / "run.h5")["probes"]
-    frames = checkpoint.frame_of(out) + 1
     with io.open_run(out / "run.h5") as f:
-        t_last, dt = f["time"][frames - 1], f.attrs["dt"]  # (t_last: float32, as the run's)
+        t_last, dt = f["time"][-1], f.attrs["dt"]  # (t_last: float32, as the run's)
     assert abs(probes["time"][-1] - t_last) < 0.5 * dt  # up to the last complete frame
     capsys.readouterr()
     assert main(["run", "--resume", str(out), "--quiet"]) == 0
