@@ -4,7 +4,7 @@ cluster job out of time) where it stopped instead of from zero, to the same resu
 
 It is rewritten at every stage boundary, after the global start's grid and at the top of every
 LM/Adam iteration (`Fit.run`'s save), each time whole and atomically (a temporary file in DIR,
-flushed and fsynced, then os.replace: a kill mid-write leaves the previous checkpoint). It holds
+fsynced, then renamed over it: a kill mid-write leaves the previous checkpoint). It holds
 - the command's arguments (the parsed flags, defaults filled in), the case file's text and
   where it was read from, the --data file's path and sha256: `--resume DIR` needs no flag,
   and refuses a case or data file changed since;
@@ -34,6 +34,7 @@ import numpy as np
 
 from sphjax import case
 from sphjax.case import CaseError
+from sphjax.runfolder import first_difference, replace_atomically
 
 from . import optim
 
@@ -76,28 +77,10 @@ def decode(x):
 
 
 def write(path: Path, data) -> None:
-    """data as JSON at path, atomically: a reader (or a resume after a kill) finds the old
-    file or the new one, never a part."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(encode(data), f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    try:   # the rename itself, on disk (a power cut)
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
+    """data as JSON at path, atomically and durably (runfolder.replace_atomically): a reader
+    (or a resume after a kill) finds the old file or the new one, never a part."""
+    text = json.dumps(encode(data)).encode()
+    replace_atomically(path, lambda fh: fh.write(text))
 
 
 def read(out: Path):
@@ -258,13 +241,6 @@ def case_source(source, saved):
         yield tmp
 
 
-def first_difference(then: dict, now: dict):
-    """The first case key (internal `_` keys aside) whose validated value differs, or None."""
-    keys = [k for k in then if not k.startswith("_")]
-    keys += [k for k in now if k not in then and not k.startswith("_")]
-    return next((k for k in keys if then.get(k) != now.get(k)), None)
-
-
 def check_case(out, args, saved, log):
     """The case source to resume with: the case as given (a packaged name or its file, if that
     still reads as it did), or a file of the checkpoint's text where the file is gone. A case
@@ -281,8 +257,7 @@ def check_case(out, args, saved, log):
                         f"restore it to resume, or start a new fit") from None
     if now["_text"] == saved["text"]:
         return source
-    with case_file(saved["text"]) as tmp:
-        then = case.load(tmp, list(args.set))
+    then = case.load_text(saved["text"], list(args.set))
     key = first_difference(then, now)
     if key is not None:
         raise CaseError(f"--resume {out}: the case {source} has changed since the checkpoint: "

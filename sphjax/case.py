@@ -250,11 +250,14 @@ def of_run(attrs) -> dict:
     """The validated config a run was made with, from its run.h5 root attributes (`case`, the
     case file's text, and `override_list`, one string per --set; a file written before it
     has only `overrides`, joined by spaces, which splits a value with a space)."""
+    return validate(apply_overrides(tomllib.loads(attrs["case"]), overrides_of(attrs)))
+
+
+def overrides_of(attrs) -> list[str]:
+    """The --set list a run was made with, from its run.h5 root attributes (`of_run`)."""
     if "override_list" in attrs:
-        given = [o.decode() if isinstance(o, bytes) else str(o) for o in attrs["override_list"]]
-    else:
-        given = attrs["overrides"].split()
-    return validate(apply_overrides(tomllib.loads(attrs["case"]), given))
+        return [o.decode() if isinstance(o, bytes) else str(o) for o in attrs["override_list"]]
+    return attrs["overrides"].split()
 
 
 def read_text(path: Path, what: str) -> str:

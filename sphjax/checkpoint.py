@@ -7,20 +7,20 @@ from them), its capacity and its sub-lists. A resume that rebuilt the list at th
 positions would rebuild it at other steps than the uninterrupted run, and the pair sums, taken
 in another order, would differ in their last bits. So after every complete frame the run's
 whole carry is saved here, at the run's precision: the State, the list's arrays and sizes, the
-exclusions so far and the counters of the summary. The file is written beside its place and
-renamed over it (`np.savez` then `os.replace`): a kill leaves the previous frame's, never half
-of one.
+exclusions so far and the counters of the summary. The file is replaced whole
+(runfolder.replace_atomically): a kill leaves the previous frame's, never half of one.
 """
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
 
+from .io import OutputError
 from .jaxmd import partition
+from .runfolder import replace_atomically
 from .state import State
 
 NAME = "resume.npz"
@@ -32,7 +32,8 @@ EXCLUSION_KEYS = ("particle", "time", "x", "y", "speed", "rho_ratio")
 def save(out: Path, frame: int, state: State, nbrs, *, exclusions=(), counters=None,
          name: str = NAME) -> None:
     """The carry after frame `frame` (state and list of a run, or of an ensemble's batch:
-    leading member axis), the exclusion records so far and `counters` (numbers)."""
+    leading member axis), the exclusion records so far and `counters` (numbers). A failed
+    write (a full disk) is an io.OutputError, and the carry of the frame before stays."""
     data = {"frame": np.asarray(frame)}
     for f in STATE_FIELDS:
         if getattr(state, f) is not None:
@@ -49,16 +50,10 @@ def save(out: Path, frame: int, state: State, nbrs, *, exclusions=(), counters=N
     data["exclusion_phases"] = np.array([r["phase"] for r in exclusions], dtype="U16")
     for k, v in (counters or {}).items():
         data["count_" + k] = np.asarray(v)
-    tmp = out / f".{name}.tmp.npz"
     try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, out / name)
-    except OSError:
-        tmp.unlink(missing_ok=True)  # (a full disk: the last complete carry stays)
-        raise
+        replace_atomically(out / name, lambda fh: np.savez(fh, **data))
+    except OSError as e:
+        raise OutputError(f"writing {out / name} after frame {frame} failed: {e}") from None
 
 
 def load(out: Path, template, name: str = NAME) -> dict:

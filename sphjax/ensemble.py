@@ -290,13 +290,8 @@ def simulate_ensemble(scene, particles, params, *, on_frame=None, progress=True,
                           dict(reallocations=n_realloc))
         if talk:
             show_progress(scene, k, rate, t_start, stream, members=n_b, first=first)
-        reason = stop_requested() if stop_requested else None
-        if reason and k < scene.n_frames:
-            if talk:
-                print(file=stream)
-            stop = rollout.Interrupted(f"interrupted at t = {float(np.asarray(to_host(states.time))[0]):.6g} s ({reason})")
-            stop.frame = k
-            raise stop
+        rollout.stop_if_requested(stop_requested, scene, k,
+                                  lambda: float(np.asarray(to_host(states.time))[0]), talk, stream)
     if talk:
         print(file=stream)
     wall = _time.perf_counter() - t_start

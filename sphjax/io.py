@@ -152,12 +152,9 @@ class RunWriter:
         if len(rows):
             _append(self.f["exclusions"], rows)
         self.excluded = len(rows)
-        if "probes" in src:
-            g = src["probes"]
-            t = g["time"][()]
-            keep = t <= t_last + 0.5 * float(src.attrs["dt"])  # (a float32 run's t_last)
-            self.write_probes(t[keep], {str(n): g[str(n)][:len(t)][keep]  # (a cut-off write:
-                                        for n in g.attrs["names"]})       # longer than /time)
+        if "probes" in src:  # up to the last frame copied, as read_run cuts a killed run's
+            g = _read_probes(src["probes"], t_last + 0.5 * float(src.attrs["dt"]))
+            self.write_probes(g["time"], g["series"])
         self.f.flush()  # (the XDMF file is written once the file has its own name: `renamed`)
 
     def renamed(self, path):
@@ -278,12 +275,17 @@ def _check_layout(f, path):
                             f"{RUN_FILE}")
 
 
+def root_attrs(f) -> dict:
+    """The root attributes of an open run (or ensemble) file, byte strings as str."""
+    return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+
+
 def _read(f) -> dict:
     frames = f["time"].shape[0]
     per_frame = (*FIELDS, "active")
     out = {k: (f[k][:frames] if k in per_frame else f[k][()])
            for k in f.keys() if isinstance(f[k], h5py.Dataset)}
-    out["attrs"] = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    out["attrs"] = root_attrs(f)
     if "exclusions" in out and frames:  # a cut-off frame's exclusions are left out with it
         out["exclusions"] = out["exclusions"][out["exclusions"][:, 1] <= out["time"][-1]]
     if "active" in out:  # excluded particles: NaN positions, which observe.py ignores
@@ -303,7 +305,7 @@ def _read_probes(g, t_max: float) -> dict:
     (a killed run's: its last complete frame)."""
     names = [str(n) for n in g.attrs["names"]]
     t = g["time"][()]  # (a probe cut off in its write may hold more rows: /probes/time counts)
-    keep = int(np.searchsorted(t, t_max, side="right"))
+    keep = int(np.searchsorted(t, t_max, side="right"))  # (t_max: a float32 frame's t + dt/2)
     return dict(time=t[:keep], series={n: g[n][:keep] for n in names}, names=names,
                 kinds={n: str(g[n].attrs["kind"]) for n in names},
                 units={n: str(g[n].attrs["units"]) for n in names}, attrs=dict(g.attrs))
@@ -367,6 +369,10 @@ class EnsembleWriter:
 
     def abandon(self, status: str):
         abandon(self.f, status)
+
+    def renamed(self, path):
+        """The file now lies at `path` (a resume's, renamed over the ensemble.h5 it copied)."""
+        self.path = Path(path)
 
     def close(self, status="complete"):
         self.f.attrs.modify("status", status)

@@ -47,6 +47,20 @@ class Interrupted(RuntimeError):
     exclusions = ()
 
 
+def stop_if_requested(stop_requested, scene, k: int, time_of, talk: bool, stream,
+                      exclusions=()) -> None:
+    """After frame k: Interrupted if stop_requested() gives a reason (a signal's handler sets
+    it) and frames are left to run; the progress line ended first (talk). time_of() -> the
+    frame's time, s (asked only then: an ensemble's is gathered from its devices)."""
+    reason = stop_requested() if stop_requested else None
+    if reason and k < scene.n_frames:
+        if talk:
+            print(file=stream)
+        stop = Interrupted(f"interrupted at t = {time_of():.6g} s ({reason})")
+        stop.frame, stop.exclusions = k, list(exclusions)
+        raise stop
+
+
 def overflow_stop(scene, frame: int, nbrs, reallocations: int, member=None,
                   run_total: int = 0) -> Overflow:
     """The stop of frame `frame`, whose list still overflows at nbrs's room (the last one
@@ -321,13 +335,8 @@ def simulate(scene, particles, params, *, step=None, on_frame: Callable | None =
             on_checkpoint(k, state, nbrs, exclusions, counters)
         if progress:
             show_progress(scene, k, rate, t_start, stream, excluded=len(exclusions), first=first)
-        reason = stop_requested() if stop_requested else None
-        if reason and k < scene.n_frames:
-            if progress:
-                print(file=stream)
-            stop = Interrupted(f"interrupted at t = {float(state.time):.6g} s ({reason})")
-            stop.frame, stop.exclusions = k, list(exclusions)
-            raise stop
+        stop_if_requested(stop_requested, scene, k, lambda: float(state.time), progress, stream,
+                          exclusions)
     n_steps = scene.n_frames * scene.steps_per_frame
     timed_steps = timed_frames * scene.steps_per_frame
     if progress:

@@ -7,10 +7,47 @@ import fcntl
 import os
 import signal
 import sys
+import tempfile
 import threading
 from pathlib import Path
 
 from .schema import CaseError
+
+
+def replace_atomically(path: Path, write, *, durable: bool = True) -> None:
+    """path's new content, whole or not at all: write(fh) fills a temporary file beside it
+    (binary), which is renamed over path; on any failure it is removed and path keeps what it
+    held (a kill mid-write leaves the old file, never half of the new one). durable: fsync the
+    file and its folder first, so that the rename survives a power cut too (checkpoints; not
+    the XDMF side file, rewritten every frame)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    if durable:
+        folder = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(folder)
+        except OSError:
+            pass
+        finally:
+            os.close(folder)
+
+
+def first_difference(then: dict, now: dict):
+    """The first case key (internal `_` keys aside) whose validated value differs between two
+    configs, or None: what a resume names when it refuses a changed case."""
+    keys = [k for k in then if not k.startswith("_")]
+    keys += [k for k in now if k not in then and not k.startswith("_")]
+    return next((k for k in keys if then.get(k) != now.get(k)), None)
 
 @contextlib.contextmanager
 def lock(out: Path):
@@ -85,13 +122,12 @@ def resume_config(out: Path, case_arg=None, sets=()):
         raise CaseError(f"--resume {out}: no run.h5 in this directory (nothing to resume)")
     try:
         with io.open_run(path) as f:
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+            attrs = io.root_attrs(f)
     except OSError as e:
         raise CaseError(f"--resume {out}: run.h5 cannot be read as HDF5 ({e})") from None
     if "case" not in attrs:
         raise CaseError(f"--resume {out}: run.h5 has no `case` attribute; {io.RUN_FILE}")
-    stored = case.of_run(attrs)
-    given = [o.decode() if isinstance(o, bytes) else str(o) for o in attrs.get("override_list", [])]
+    stored, given = case.of_run(attrs), case.overrides_of(attrs)
     source = attrs.get("case_source", "")
     if case_arg is not None or sets:
         _same(stored, case.load(case_arg or source or None, given + list(sets)),
@@ -135,13 +171,11 @@ def _unchanged(out: Path, attrs: dict, given: list) -> None:
 def _same(stored: dict, now: dict, what: str) -> None:
     """A one-line refusal naming the first key whose value differs between the run's config
     and `now`'s."""
-    for key in sorted(set(stored) | set(now)):
-        if key.startswith("_"):
-            continue
+    key = first_difference(stored, now)
+    if key is not None:
         a, b = stored.get(key, "<absent>"), now.get(key, "<absent>")
-        if a != b:
-            raise CaseError(f"--resume: {key} = {b!r} in {what}, but the run was made with "
-                            f"{key} = {a!r}; start a new run (without --resume) to use it")
+        raise CaseError(f"--resume: {key} = {b!r} in {what}, but the run was made with "
+                        f"{key} = {a!r}; start a new run (without --resume) to use it")
 
 
 def resume_members(out: Path):
@@ -153,10 +187,10 @@ def resume_members(out: Path):
     if not path.is_file():
         raise CaseError(f"--resume {out}: no ensemble.h5 in this directory (nothing to resume)")
     with io.open_run(path) as f:
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        attrs = io.root_attrs(f)
         keys = [str(k) for k in f["ensemble"].attrs["keys"]]
         grid = f["ensemble/values"][()]
-    given = [o.decode() if isinstance(o, bytes) else str(o) for o in attrs.get("override_list", [])]
+    given = case.overrides_of(attrs)
     _unchanged(out, attrs, given)
     cfgs = [case.load_text(attrs["case"], [*given, *(f"{k}={float(v)!r}" for k, v in
                                                       zip(keys, row))], attrs.get("case_source", ""))

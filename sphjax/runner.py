@@ -30,25 +30,18 @@ def run_case(cfg, out: Path, *, progress=True, resume=False) -> dict:
     print(f"{cfg['name']}: {scene.n_fluid} fluid + {scene.n_total - scene.n_fluid} boundary "
           f"particles, dt = {scene.dt:.3g} s, {scene.n_frames * scene.steps_per_frame} steps, "
           f"output -> {out}", file=sys.stderr)
-    start = _resume_start(out, scene, particles) if resume else None
+    start = _resume_start(out, scene, particles, "run") if resume else None
     path = out / ("run.h5.resume" if resume else "run.h5")
     writer = io.RunWriter(path, scene, particles, cfg, params, __version__)
     if resume:
-        with io.open_run(out / "run.h5") as src:
-            _check_frames(src, start, out / "run.h5")
-            writer.copy_from(src, start["frame"] + 1)
-        os.replace(path, out / "run.h5")   # (the open file goes on under its new name)
-        writer.renamed(out / "run.h5")
+        _continue_file(writer, out / "run.h5", start)
         print(f"resuming at frame {start['frame']} (t = {float(start['state'].time):.6g} s) of "
               f"{scene.n_frames}", file=sys.stderr)
     records = []
 
     def save(k, state, nbrs, exclusions, counters):
-        try:
-            checkpoint.save(out, k, state, nbrs, exclusions=exclusions, counters=counters)
-        except OSError as e:
-            raise io.OutputError(f"writing {out / checkpoint.NAME} after frame {k} failed: "
-                                 f"{e}") from None
+        checkpoint.save(out, k, state, nbrs, exclusions=exclusions, counters=counters)
+
     with runfolder.StopOnSignal() as signals:
         try:
             summary = rollout.simulate(
@@ -105,16 +98,30 @@ def run_case(cfg, out: Path, *, progress=True, resume=False) -> dict:
     return summary
 
 
-def _resume_start(out: Path, scene, particles) -> dict:
-    """The carry of out's resume.npz (checkpoint.load), or one line on why there is none."""
+def _resume_start(out: Path, scene, particles, what: str) -> dict:
+    """The carry of out's resume.npz (checkpoint.load), or one line on why there is none.
+    what: "run" or "ensemble"."""
     from . import checkpoint, rollout
     from .step import neighbor_search
 
     if checkpoint.frame_of(out) is None:
-        raise CaseError(f"--resume {out}: no {checkpoint.NAME} (the run stopped before its "
+        raise CaseError(f"--resume {out}: no {checkpoint.NAME} (the {what} stopped before its "
                         f"first frame was complete): start it again without --resume")
     template = neighbor_search(scene).allocate(rollout.initial_state(scene, particles).position)
     return checkpoint.load(out, template)
+
+
+def _continue_file(writer, path: Path, start: dict) -> None:
+    """A resume's file: the complete frames of the earlier `path` up to the carry's, copied
+    into the new writer's file, which then takes its place (the open file goes on under its
+    new name)."""
+    from . import io
+
+    with io.open_run(path) as src:
+        _check_frames(src, start, path)
+        writer.copy_from(src, start["frame"] + 1)
+    os.replace(writer.path, path)
+    writer.renamed(path)
 
 
 def _check_frames(src, start: dict, path: Path) -> None:
@@ -165,18 +172,10 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True, resume=False) ->
     if cfgs[0]["precision"] == "float64":
         jax.config.update("jax_enable_x64", True)
     from . import checkpoint, ensemble, io, rollout, runfolder
-    from .step import neighbor_search
 
     scene, particles, params = ensemble.batch(cfgs)
     rank, writer = jax.process_index(), None
-    start = None
-    if resume:
-        if checkpoint.frame_of(out) is None:
-            raise CaseError(f"--resume {out}: no {checkpoint.NAME} (the ensemble stopped before "
-                            f"its first frame was complete): start it again without --resume")
-        template = neighbor_search(scene).allocate(
-            rollout.initial_state(scene, particles).position)
-        start = checkpoint.load(out, template)
+    start = _resume_start(out, scene, particles, "ensemble") if resume else None
     held = runfolder.lock(out) if rank == 0 else contextlib.nullcontext()
     signals = runfolder.StopOnSignal() if jax.process_count() == 1 else contextlib.nullcontext()
     with held, signals:
@@ -190,21 +189,13 @@ def run_ensemble(cfgs, keys, grid, out: Path, *, progress=True, resume=False) ->
             writer = io.EnsembleWriter(path, scene, particles, cfgs[0], keys, grid,
                                        [c["c0"] for c in cfgs], __version__)
             if resume:
-                with io.open_run(out / "ensemble.h5") as src:
-                    _check_frames(src, start, out / "ensemble.h5")
-                    writer.copy_from(src, start["frame"] + 1)
-                os.replace(path, out / "ensemble.h5")
-                writer.path = out / "ensemble.h5"
+                _continue_file(writer, out / "ensemble.h5", start)
                 print(f"resuming every member at frame {start['frame']} of {scene.n_frames}",
                       file=sys.stderr)
 
         def save(k, states, nbrs, counters):
             if rank == 0:
-                try:
-                    checkpoint.save(out, k, states, nbrs, counters=counters)
-                except OSError as e:
-                    raise io.OutputError(f"writing {out / checkpoint.NAME} after frame {k} "
-                                         f"failed: {e}") from None
+                checkpoint.save(out, k, states, nbrs, counters=counters)
 
         try:  # on_frame on every process: the frame is gathered from all of them
             summary = ensemble.simulate_ensemble(

@@ -218,12 +218,8 @@ def make_step(scene, particles, *, axis_name=None):
                          rho_ratio=rho_f / rho0_f)
             where = {k: jnp.where(entering, jnp.nan, a) for k, a in where.items()}
             active = active.at[:nf].set(active[:nf] & ~bad)
-            out = ~active[:nf]  # parked, held still at rho0 (their own rates are discarded)
-            pos_f = jnp.where(out[:, None], park, pos_f)
-            vel_f = jnp.where(out[:, None], 0.0, vel_f)
-            rho_f = jnp.where(out, rho0_f, rho_f)
-            if k is not None:
-                k = tuple(jnp.where(out.reshape((-1,) + (1,) * (a.ndim - 1)), 0.0, a) for a in k)
+            # parked, held still at rho0 (their own rates are discarded)
+            pos_f, vel_f, rho_f, k = _parked(~active[:nf], pos_f, vel_f, rho_f, k, park, rho0_f)
         t_new = state.time + dt
         if scene.gate:
             wall_pos, wall_vel = boundary_motion(t_new, params)
@@ -267,16 +263,22 @@ def _park_non_finite(state: State, nf: int, park, rho0_f):
     pos, vel, rho = state.position[:nf], state.velocity[:nf], state.density[:nf]
     finite = jnp.all(jnp.isfinite(pos), -1) & jnp.all(jnp.isfinite(vel), -1) & jnp.isfinite(rho)
     entering = state.active[:nf] & ~finite
-    out = entering[:, None]
-    rates = state.rates
-    if rates is not None:
-        rates = tuple(jnp.where(entering.reshape((-1,) + (1,) * (a.ndim - 1)), 0.0, a)
-                      for a in rates)
+    pos, vel, rho, rates = _parked(entering, pos, vel, rho, state.rates, park, rho0_f)
     return state.replace(
-        position=state.position.at[:nf].set(jnp.where(out, park, pos)),
-        velocity=state.velocity.at[:nf].set(jnp.where(out, 0.0, vel)),
-        density=state.density.at[:nf].set(jnp.where(entering, rho0_f, rho)),
-        active=state.active.at[:nf].set(state.active[:nf] & finite), rates=rates), entering
+        position=state.position.at[:nf].set(pos), velocity=state.velocity.at[:nf].set(vel),
+        density=state.density.at[:nf].set(rho), rates=rates,
+        active=state.active.at[:nf].set(state.active[:nf] & finite)), entering
+
+
+def _parked(out, pos_f, vel_f, rho_f, rates, park, rho0_f):
+    """The fluid rows `out` (Nf,) parked (step.parking_positions), at rest, at rho0, their
+    carried rates zero; the others as they are."""
+    pos_f = jnp.where(out[:, None], park, pos_f)
+    vel_f = jnp.where(out[:, None], 0.0, vel_f)
+    rho_f = jnp.where(out, rho0_f, rho_f)
+    if rates is not None:
+        rates = tuple(jnp.where(out.reshape((-1,) + (1,) * (a.ndim - 1)), 0.0, a) for a in rates)
+    return pos_f, vel_f, rho_f, rates
 
 
 NEIGHBORS = "neighbors"  # the name of the list's indices for a checkpoint policy (rollout.py)

@@ -1,8 +1,9 @@
 """The XDMF side file of run.h5 (ParaView: the Xdmf3 reader), rewritten whole after each frame."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
+
+from .runfolder import replace_atomically
 
 FIELDS = {"position": 2, "velocity": 2, "density": 0, "pressure": 0}  # per frame (io.py)
 
@@ -36,12 +37,6 @@ def write_xdmf(h5_path, times, n: int):
     text = ('<?xml version="1.0"?>\n<Xdmf Version="3.0"><Domain>'
             '<Grid Name="run" GridType="Collection" CollectionType="Temporal">'
             + "\n".join(grids) + "</Grid></Domain></Xdmf>\n")
-    atomic_write(Path(h5_path).with_suffix(".xdmf"), text)
+    replace_atomically(Path(h5_path).with_suffix(".xdmf"), lambda fh: fh.write(text.encode()),
+                       durable=False)
 
-
-def atomic_write(path: Path, text: str) -> None:
-    """path's new text, whole or not at all: written beside it, then renamed over it (a kill
-    mid-write leaves the old file, never half of the new one)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)

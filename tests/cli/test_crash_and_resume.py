@@ -43,10 +43,14 @@ def _start(args, slow=False):
 
 
 def _wait_for_frame(out: Path, frame: int, proc, timeout=120):
-    t0 = time.time()
+    """Until the run in `out` has saved the carry of `frame` (a guard against a hung run,
+    not a timing: past `timeout` s the test errs)."""
+    deadline = time.monotonic() + timeout
     while (checkpoint.frame_of(out) or -1) < frame:
         assert proc.poll() is None, proc.stderr.read()
-        assert time.time() - t0 < timeout
+        if time.monotonic() > deadline:
+            proc.kill()
+            raise TimeoutError(f"{out}: no carry of frame {frame} within {timeout} s")
         time.sleep(0.02)
 
 

@@ -23,10 +23,12 @@ def test_a_killed_ensemble_resumes_bit_for_bit_and_a_finished_one_does_nothing(t
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "sphjax_cli", "ensemble", *ARGS, "--out",
                              str(out)], stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
+    deadline = time.monotonic() + 120  # a guard against a hung ensemble, not a timing
     while (checkpoint.frame_of(out) or -1) < 4:
         assert proc.poll() is None, proc.stderr.read()
-        assert time.time() - t0 < 120
+        if time.monotonic() > deadline:
+            proc.kill()
+            raise TimeoutError(f"{out}: no carry of frame 4 within 120 s")
         time.sleep(0.02)
     proc.kill()
     proc.wait()
